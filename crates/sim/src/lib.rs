@@ -1,0 +1,1 @@
+//! rpf sim stage.

@@ -1,0 +1,1 @@
+//! rpf train stage.
