@@ -1,1 +1,47 @@
-fn main() {}
+//! `rpf`: the command-line driver of the pipeline. Every subcommand parses
+//! its arguments and calls into the library crates.
+
+mod scenes_cmd;
+
+use anyhow::Result;
+use clap::{Parser, Subcommand};
+
+/// Robust visual path following: scenes, datasets, training and evaluation.
+#[derive(Debug, Parser)]
+#[command(name = "rpf", version, about)]
+struct Cli {
+    /// Worker threads for parallel stages (default: all cores).
+    #[arg(long, global = true)]
+    threads: Option<usize>,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Houses: generate, inspect, render, map.
+    Scenes(scenes_cmd::ScenesArgs),
+    /// Benchmarks that print throughput figures.
+    Bench(scenes_cmd::BenchArgs),
+}
+
+fn main() -> Result<()> {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_env("RPF_LOG")
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    let cli = Cli::parse();
+    if let Some(n) = cli.threads {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build_global()
+            .map_err(|e| anyhow::anyhow!("cannot start {n} worker threads: {e}"))?;
+    }
+    match cli.command {
+        Command::Scenes(a) => scenes_cmd::run(a),
+        Command::Bench(a) => scenes_cmd::bench(a),
+    }
+}

@@ -1,0 +1,191 @@
+//! `rpf scenes ...` and `rpf bench ...`.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result, bail};
+use clap::{Args, Subcommand};
+use indicatif::{ProgressBar, ProgressStyle};
+use rpf_scenes::{NavConfig, NavGrid, Split, house, load_scene};
+
+#[derive(Debug, Args)]
+pub struct ScenesArgs {
+    #[command(subcommand)]
+    command: ScenesCommand,
+}
+
+#[derive(Debug, Subcommand)]
+enum ScenesCommand {
+    /// Generate procedural houses into <out>/<split>/<id>/.
+    Generate {
+        /// Split whose seeds to use.
+        #[arg(long, value_parser = parse_split)]
+        split: Split,
+        /// Number of houses.
+        #[arg(long)]
+        count: u32,
+        /// Index of the first house.
+        #[arg(long, default_value_t = 0)]
+        start: u32,
+        /// Root directory of generated scenes.
+        #[arg(long, default_value = "datasets/scenes")]
+        out: PathBuf,
+    },
+    /// Print a scene's id, content hash, size and free space.
+    Info {
+        /// Scene directory.
+        #[arg(long)]
+        scene: PathBuf,
+    },
+    /// Print a scene's content hash.
+    Hash {
+        /// Scene directory.
+        #[arg(long)]
+        scene: PathBuf,
+    },
+    /// Draw the top-down occupancy map of a scene as PNG.
+    Map {
+        /// Scene directory.
+        #[arg(long)]
+        scene: PathBuf,
+        /// Output PNG file.
+        #[arg(long)]
+        out: PathBuf,
+        /// World variant r (removable objects with u < r are present).
+        #[arg(long, default_value_t = 1.0)]
+        variant: f64,
+        /// Image pixels per grid cell.
+        #[arg(long, default_value_t = 3)]
+        px: u32,
+    },
+}
+
+#[derive(Debug, Args)]
+pub struct BenchArgs {
+    #[command(subcommand)]
+    command: BenchCommand,
+}
+
+#[derive(Debug, Subcommand)]
+enum BenchCommand {
+    /// House generation throughput.
+    Generate {
+        /// Houses to generate.
+        #[arg(long, default_value_t = 8)]
+        count: u32,
+    },
+}
+
+fn parse_split(s: &str) -> Result<Split, String> {
+    s.parse()
+}
+
+pub fn progress_bar(len: u64, what: &str) -> ProgressBar {
+    let bar = ProgressBar::new(len);
+    bar.set_style(
+        ProgressStyle::with_template(&format!(
+            "{{spinner}} {what} [{{bar:40}}] {{pos}}/{{len}} ({{per_sec}}, eta {{eta}})"
+        ))
+        .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    bar
+}
+
+#[allow(clippy::print_stdout)]
+pub fn run(args: ScenesArgs) -> Result<()> {
+    match args.command {
+        ScenesCommand::Generate {
+            split,
+            count,
+            start,
+            out,
+        } => {
+            let Some(end) = start.checked_add(count) else {
+                bail!("--start {start} + --count {count} overflows");
+            };
+            let bar = progress_bar(u64::from(count), &format!("houses ({split})"));
+            let outcomes = house::generate_split(&out, split, start..end, &|| bar.inc(1))
+                .with_context(|| format!("generating {split} houses under {}", out.display()))?;
+            bar.finish_and_clear();
+            let written = outcomes
+                .iter()
+                .filter(|o| matches!(o, house::GenOutcome::Written { .. }))
+                .count();
+            println!(
+                "{split}: {written} written, {} unchanged, in {}",
+                outcomes.len() - written,
+                out.join(split.as_str()).display()
+            );
+        }
+        ScenesCommand::Info { scene } => {
+            let s =
+                load_scene(&scene).with_context(|| format!("loading scene {}", scene.display()))?;
+            println!("id:           {}", s.meta.id);
+            println!("split:        {}", s.meta.split);
+            println!("content hash: {}", s.content_hash);
+            println!(
+                "objects:      {} ({} removable)",
+                s.objects.len(),
+                s.objects.iter().filter(|o| o.removable).count()
+            );
+            println!("triangles:    {}", s.triangles.len());
+            println!("textures:     {}", s.textures.len());
+            println!(
+                "bounds:       [{:.2}, {:.2}] x [{:.2}, {:.2}] m",
+                s.bounds.min[0], s.bounds.max[0], s.bounds.min[1], s.bounds.max[1]
+            );
+            let cfg = NavConfig::default();
+            for r in [0.1, 0.5, 0.9] {
+                let g = NavGrid::build(&s, &s.variant(r), &cfg);
+                println!(
+                    "free area:    {:.1} m^2 at r = {r} ({} objects present)",
+                    g.free_count() as f64 * cfg.cell * cfg.cell,
+                    s.variant(r).count()
+                );
+            }
+        }
+        ScenesCommand::Hash { scene } => {
+            let h = rpf_scenes::content_hash(&scene)
+                .with_context(|| format!("hashing scene {}", scene.display()))?;
+            println!("{h}");
+        }
+        ScenesCommand::Map {
+            scene,
+            out,
+            variant,
+            px,
+        } => {
+            let s =
+                load_scene(&scene).with_context(|| format!("loading scene {}", scene.display()))?;
+            let g = NavGrid::build(&s, &s.variant(variant), &NavConfig::default());
+            g.map_image(px)
+                .save(&out)
+                .with_context(|| format!("writing {}", out.display()))?;
+            println!("{}", out.display());
+        }
+    }
+    Ok(())
+}
+
+#[allow(clippy::print_stdout)]
+pub fn bench(args: BenchArgs) -> Result<()> {
+    match args.command {
+        BenchCommand::Generate { count } => {
+            let t = std::time::Instant::now();
+            let mut tris = 0usize;
+            let mut bytes = 0usize;
+            for i in 0..count {
+                let files = house::generate_house(Split::Train, i)?;
+                bytes += files.total_bytes();
+                tris += rpf_scenes::format::load_from(&files)?.triangles.len();
+            }
+            let dt = t.elapsed().as_secs_f64();
+            println!(
+                "generate: {:.1} houses/s on 1 core ({:.0} triangles, {:.0} kB per house)",
+                f64::from(count) / dt,
+                tris as f64 / f64::from(count),
+                bytes as f64 / f64::from(count) / 1e3
+            );
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,135 @@
+//! Errors of the scenes crate. Every variant names the file concerned, last.
+
+use std::path::PathBuf;
+
+/// Errors from loading, writing or generating scenes.
+#[derive(Debug, thiserror::Error)]
+pub enum SceneError {
+    /// A file could not be read or written.
+    #[error("{op} failed: {source}: {}", path.display())]
+    Io {
+        /// What was being done.
+        op: &'static str,
+        /// The file concerned.
+        path: PathBuf,
+        /// The underlying error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A required file does not exist.
+    #[error("missing {what}: {}", path.display())]
+    MissingFile {
+        /// What the file is (sidecar, OBJ file, MTL file, texture).
+        what: String,
+        /// The path that was looked for.
+        path: PathBuf,
+    },
+    /// The sidecar is malformed or inconsistent.
+    #[error("invalid scene sidecar: {message}: {}", path.display())]
+    Sidecar {
+        /// What is wrong.
+        message: String,
+        /// The sidecar file.
+        path: PathBuf,
+    },
+    /// The OBJ file is malformed.
+    #[error("malformed OBJ{}: {message}: {}", line.map(|l| format!(" at line {l}")).unwrap_or_default(), path.display())]
+    MalformedObj {
+        /// What is wrong.
+        message: String,
+        /// 1-based line, when known.
+        line: Option<usize>,
+        /// The OBJ file.
+        path: PathBuf,
+    },
+    /// An MTL file is malformed.
+    #[error("malformed MTL: {message}: {}", path.display())]
+    MalformedMtl {
+        /// What is wrong.
+        message: String,
+        /// The MTL file.
+        path: PathBuf,
+    },
+    /// A texture is missing or cannot be decoded.
+    #[error("bad texture of material {material:?}: {message}: {}", path.display())]
+    Texture {
+        /// The material that references it.
+        material: String,
+        /// What is wrong.
+        message: String,
+        /// The texture file.
+        path: PathBuf,
+    },
+    /// Geometry is not finite or degenerate.
+    #[error("bad geometry in object {object:?}: {message}: {}", path.display())]
+    Geometry {
+        /// The OBJ object.
+        object: String,
+        /// What is wrong.
+        message: String,
+        /// The OBJ file.
+        path: PathBuf,
+    },
+    /// The scene has no triangles.
+    #[error("empty scene: the OBJ file holds no faces: {}", path.display())]
+    Empty {
+        /// The OBJ file.
+        path: PathBuf,
+    },
+    /// Objects named in the sidecar are absent from the OBJ file.
+    #[error("objects listed as removable are absent from the OBJ file: {}: {}", names.join(", "), path.display())]
+    MissingObjects {
+        /// The absent names.
+        names: Vec<String>,
+        /// The sidecar file.
+        path: PathBuf,
+    },
+    /// A procedurally generated house failed its own checks.
+    #[error("house generation failed for seed {seed}: {message}")]
+    Generation {
+        /// The house seed.
+        seed: u64,
+        /// What failed.
+        message: String,
+    },
+    /// A scene on disk does not have the expected content hash.
+    #[error("scene {id:?} has content hash {found}, expected {expected}: {}", path.display())]
+    HashMismatch {
+        /// Scene id.
+        id: String,
+        /// Expected hash.
+        expected: String,
+        /// Hash found on disk.
+        found: String,
+        /// The scene directory.
+        path: PathBuf,
+    },
+}
+
+impl SceneError {
+    pub(crate) fn io(
+        op: &'static str,
+        path: impl Into<PathBuf>,
+    ) -> impl FnOnce(std::io::Error) -> Self {
+        let path = path.into();
+        move |source| SceneError::Io { op, path, source }
+    }
+}
+
+impl From<rpf_core::fsio::FsError> for SceneError {
+    fn from(e: rpf_core::fsio::FsError) -> Self {
+        match e {
+            rpf_core::fsio::FsError::Io { op, path, source } => SceneError::Io { op, path, source },
+            rpf_core::fsio::FsError::HashMismatch {
+                path,
+                expected,
+                found,
+            } => SceneError::HashMismatch {
+                id: String::new(),
+                expected: expected.to_hex(),
+                found: found.to_hex(),
+                path,
+            },
+        }
+    }
+}

@@ -1,0 +1,305 @@
+//! House layouts: rooms from recursive splits of a rectangle, doorways
+//! between adjacent rooms forming a connected graph.
+
+use rpf_core::Stream;
+
+/// Wall thickness (m).
+pub(crate) const WALL_T: f32 = 0.12;
+/// Wall height (m).
+pub(crate) const WALL_H: f32 = 2.6;
+/// Door opening height (m).
+pub(crate) const DOOR_H: f32 = 2.1;
+/// Smallest room side (m, between wall centre lines).
+const MIN_SIDE: f64 = 2.6;
+
+/// What a room is used for; decides its furniture.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum RoomKind {
+    Living,
+    Bedroom,
+    Kitchen,
+    Dining,
+    Office,
+    Storage,
+}
+
+/// A rectangular room between wall centre lines.
+#[derive(Clone, Debug)]
+pub(crate) struct Room {
+    pub x0: f32,
+    pub y0: f32,
+    pub x1: f32,
+    pub y1: f32,
+    pub kind: RoomKind,
+}
+
+impl Room {
+    /// Interior rectangle (inside the wall faces).
+    pub fn inner(&self) -> [f32; 4] {
+        let h = WALL_T / 2.0;
+        [self.x0 + h, self.y0 + h, self.x1 - h, self.y1 - h]
+    }
+
+    pub fn area(&self) -> f32 {
+        (self.x1 - self.x0) * (self.y1 - self.y0)
+    }
+}
+
+/// A doorway in the wall between rooms `a` and `b`.
+#[derive(Clone, Debug)]
+pub(crate) struct Door {
+    pub a: usize,
+    pub b: usize,
+    /// The wall runs along y (constant x = `line`) if true, else along x.
+    pub vertical: bool,
+    /// Wall centre coordinate (x if vertical, else y).
+    pub line: f32,
+    /// Opening interval along the wall.
+    pub d0: f32,
+    pub d1: f32,
+}
+
+/// One inner wall side of a room: the line from `p` along unit direction
+/// `e` for `len` metres, with the room on its left (e x z is the inward
+/// normal).
+#[derive(Clone, Debug)]
+pub(crate) struct Side {
+    pub p: [f32; 2],
+    pub e: [f32; 2],
+    pub len: f32,
+    /// Door openings as intervals of the side parameter s in [0, len].
+    pub openings: Vec<(f32, f32)>,
+    /// On the outside of the house.
+    pub exterior: bool,
+}
+
+impl Side {
+    pub fn normal(&self) -> [f32; 2] {
+        [self.e[1], -self.e[0]]
+    }
+
+    pub fn at(&self, s: f32) -> [f32; 2] {
+        [self.p[0] + s * self.e[0], self.p[1] + s * self.e[1]]
+    }
+}
+
+/// A house layout.
+#[derive(Clone, Debug)]
+pub(crate) struct Layout {
+    pub width: f32,
+    pub depth: f32,
+    pub rooms: Vec<Room>,
+    pub doors: Vec<Door>,
+}
+
+impl Layout {
+    /// Random layout with `n_rooms` rooms (fewer if the rectangle cannot be
+    /// split further), or None if the doors cannot connect every room.
+    pub fn random(rng: &mut Stream, n_rooms: usize) -> Option<Layout> {
+        let area: f64 = (0..n_rooms).map(|_| rng.range(11.0, 22.0)).sum();
+        let aspect = rng.range(1.0, 1.7);
+        let mut width = (area * aspect).sqrt();
+        let mut depth = area / width;
+        if rng.bernoulli(0.5) {
+            std::mem::swap(&mut width, &mut depth);
+        }
+        let snap = |v: f64| (v * 20.0).round() / 20.0;
+        let (width, depth) = (
+            snap(width.max(MIN_SIDE * 1.2)),
+            snap(depth.max(MIN_SIDE * 1.2)),
+        );
+        let mut rects: Vec<[f64; 4]> = vec![[0.0, 0.0, width, depth]];
+        while rects.len() < n_rooms {
+            // Split the largest splittable room along its longer side.
+            let mut order: Vec<usize> = (0..rects.len()).collect();
+            order.sort_by(|&a, &b| {
+                let aa = (rects[a][2] - rects[a][0]) * (rects[a][3] - rects[a][1]);
+                let bb = (rects[b][2] - rects[b][0]) * (rects[b][3] - rects[b][1]);
+                bb.total_cmp(&aa).then(a.cmp(&b))
+            });
+            let mut split = false;
+            for &i in &order {
+                let [x0, y0, x1, y1] = rects[i];
+                let (w, h) = (x1 - x0, y1 - y0);
+                let along_x = if (w - h).abs() < 0.5 {
+                    rng.bernoulli(0.5)
+                } else {
+                    w > h
+                };
+                let span = if along_x { w } else { h };
+                if span < 2.0 * MIN_SIDE {
+                    continue;
+                }
+                let lo = (0.35 * span).max(MIN_SIDE);
+                let hi = (0.65 * span).min(span - MIN_SIDE);
+                if lo > hi {
+                    continue;
+                }
+                let cut = snap(rng.range(lo, hi));
+                if along_x {
+                    rects[i] = [x0, y0, x0 + cut, y1];
+                    rects.push([x0 + cut, y0, x1, y1]);
+                } else {
+                    rects[i] = [x0, y0, x1, y0 + cut];
+                    rects.push([x0, y0 + cut, x1, y1]);
+                }
+                split = true;
+                break;
+            }
+            if !split {
+                break;
+            }
+        }
+        let mut rooms: Vec<Room> = rects
+            .iter()
+            .map(|r| Room {
+                x0: r[0] as f32,
+                y0: r[1] as f32,
+                x1: r[2] as f32,
+                y1: r[3] as f32,
+                kind: RoomKind::Storage,
+            })
+            .collect();
+        assign_kinds(rng, &mut rooms);
+
+        // Adjacent pairs with enough shared wall for a door.
+        let mut edges: Vec<(usize, usize, bool, f32, f32, f32)> = Vec::new();
+        for i in 0..rooms.len() {
+            for j in i + 1..rooms.len() {
+                let (a, b) = (&rooms[i], &rooms[j]);
+                let eq = |u: f32, v: f32| (u - v).abs() < 1e-4;
+                if eq(a.x1, b.x0) || eq(b.x1, a.x0) {
+                    let line = if eq(a.x1, b.x0) { a.x1 } else { a.x0 };
+                    let (lo, hi) = (a.y0.max(b.y0), a.y1.min(b.y1));
+                    if hi - lo >= 1.8 {
+                        edges.push((i, j, true, line, lo, hi));
+                    }
+                } else if eq(a.y1, b.y0) || eq(b.y1, a.y0) {
+                    let line = if eq(a.y1, b.y0) { a.y1 } else { a.y0 };
+                    let (lo, hi) = (a.x0.max(b.x0), a.x1.min(b.x1));
+                    if hi - lo >= 1.8 {
+                        edges.push((i, j, false, line, lo, hi));
+                    }
+                }
+            }
+        }
+        rng.shuffle(&mut edges);
+        let mut parent: Vec<usize> = (0..rooms.len()).collect();
+        fn find(p: &mut [usize], x: usize) -> usize {
+            let mut r = x;
+            while p[r] != r {
+                r = p[r];
+            }
+            p[x] = r;
+            r
+        }
+        let mut doors = Vec::new();
+        for &(i, j, vertical, line, lo, hi) in &edges {
+            let (ri, rj) = (find(&mut parent, i), find(&mut parent, j));
+            let tree = ri != rj;
+            if tree || rng.bernoulli(0.3) {
+                if tree {
+                    parent[ri] = rj;
+                }
+                let width = rng.range(1.0, 1.35) as f32;
+                let margin = WALL_T / 2.0 + 0.2;
+                let (a, b) = (lo + margin, hi - margin - width);
+                let d0 = if b > a {
+                    a + (b - a) * rng.uniform() as f32
+                } else {
+                    a
+                };
+                doors.push(Door {
+                    a: i,
+                    b: j,
+                    vertical,
+                    line,
+                    d0,
+                    d1: d0 + width,
+                });
+            }
+        }
+        let root = find(&mut parent, 0);
+        if (0..rooms.len()).any(|i| find(&mut parent, i) != root) {
+            return None;
+        }
+        Some(Layout {
+            width: width as f32,
+            depth: depth as f32,
+            rooms,
+            doors,
+        })
+    }
+
+    /// The four inner wall sides of room `i`, with door openings.
+    pub fn sides(&self, i: usize) -> Vec<Side> {
+        let r = &self.rooms[i];
+        let [ix0, iy0, ix1, iy1] = r.inner();
+        let eq = |u: f32, v: f32| (u - v).abs() < 1e-4;
+        // (start, direction, length, wall line, vertical?)
+        let specs = [
+            ([ix1, iy0], [-1.0, 0.0], ix1 - ix0, r.y0, false), // bottom, normal +y
+            ([ix1, iy1], [0.0, -1.0], iy1 - iy0, r.x1, true),  // right, normal -x
+            ([ix0, iy1], [1.0, 0.0], ix1 - ix0, r.y1, false),  // top, normal -y
+            ([ix0, iy0], [0.0, 1.0], iy1 - iy0, r.x0, true),   // left, normal +x
+        ];
+        specs
+            .iter()
+            .map(|&(p, e, len, line, vertical)| {
+                let mut openings = Vec::new();
+                for d in &self.doors {
+                    if (d.a == i || d.b == i) && d.vertical == vertical && eq(d.line, line) {
+                        // Convert the door interval to the side parameter.
+                        let (c0, c1) = if vertical {
+                            (d.d0 - p[1], d.d1 - p[1])
+                        } else {
+                            (d.d0 - p[0], d.d1 - p[0])
+                        };
+                        let (s0, s1) = if (if vertical { e[1] } else { e[0] }) > 0.0 {
+                            (c0, c1)
+                        } else {
+                            (-c1, -c0)
+                        };
+                        openings.push((s0.max(0.0), s1.min(len)));
+                    }
+                }
+                openings.sort_by(|a, b| a.0.total_cmp(&b.0));
+                let exterior = if vertical {
+                    eq(line, 0.0) || eq(line, self.width)
+                } else {
+                    eq(line, 0.0) || eq(line, self.depth)
+                };
+                Side {
+                    p,
+                    e,
+                    len,
+                    openings,
+                    exterior,
+                }
+            })
+            .collect()
+    }
+}
+
+fn assign_kinds(rng: &mut Stream, rooms: &mut [Room]) {
+    let mut order: Vec<usize> = (0..rooms.len()).collect();
+    order.sort_by(|&a, &b| rooms[b].area().total_cmp(&rooms[a].area()).then(a.cmp(&b)));
+    let mut pool = [
+        RoomKind::Bedroom,
+        RoomKind::Kitchen,
+        RoomKind::Office,
+        RoomKind::Dining,
+        RoomKind::Bedroom,
+        RoomKind::Storage,
+        RoomKind::Living,
+        RoomKind::Office,
+    ];
+    rng.shuffle(&mut pool[1..]);
+    for (k, &i) in order.iter().enumerate() {
+        rooms[i].kind = if k == 0 {
+            RoomKind::Living
+        } else {
+            pool[(k - 1) % pool.len()]
+        };
+    }
+}
