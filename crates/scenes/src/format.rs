@@ -454,6 +454,26 @@ fn texture_file_name(value: &str) -> &str {
     }
 }
 
+/// Checks of MTL statements that the OBJ parser does not report as errors:
+/// colour statements must have three numbers.
+fn check_mtl(bytes: &[u8]) -> Result<(), String> {
+    let text = String::from_utf8_lossy(bytes);
+    for (i, line) in text.lines().enumerate() {
+        let mut words = line.split_whitespace();
+        if let Some(key @ ("Ka" | "Kd" | "Ks" | "Ke")) = words.next() {
+            let nums: Vec<&str> = words.collect();
+            if nums.len() != 3 || nums.iter().any(|w| w.parse::<f32>().is_err()) {
+                return Err(format!(
+                    "line {}: {key} needs three numbers, found {:?}",
+                    i + 1,
+                    nums.join(" ")
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
 /// The world-change key of an object: u in [0, 1) from the scene id and the
 /// object name (blake3, derived key "rpf world variant v1").
 pub fn object_u(scene_id: &str, object: &str) -> f64 {
@@ -508,53 +528,67 @@ pub fn load_from(src: &SceneFiles) -> Result<Scene, SceneError> {
         inner: Cursor::new(obj_bytes.as_slice()),
         lines: 0,
     };
-    let loaded = tobj::load_obj_buf(&mut reader, &options, |p: &Path| {
-        let written = p.to_string_lossy();
-        let record = |e: SceneError| {
-            let mut slot = mtl_error.borrow_mut();
-            if slot.is_none() {
-                *slot = Some(e);
-            }
-        };
-        let Some(rel) = resolve_rel(&obj_dir, &written) else {
-            record(SceneError::MalformedObj {
-                message: format!("mtllib path {written:?} leaves the scene directory"),
-                line: None,
-                path: obj_path.clone(),
-            });
-            return Err(tobj::LoadError::OpenFileFailed);
-        };
-        let bytes = match src.read(&rel) {
-            Ok(Some(b)) => b,
-            Ok(None) => {
-                record(SceneError::MissingFile {
-                    what: format!("MTL file (mtllib {written:?} in {})", obj_path.display()),
-                    path: src.path(&rel),
+    let loaded = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        tobj::load_obj_buf(&mut reader, &options, |p: &Path| {
+            let written = p.to_string_lossy();
+            let record = |e: SceneError| {
+                let mut slot = mtl_error.borrow_mut();
+                if slot.is_none() {
+                    *slot = Some(e);
+                }
+            };
+            let Some(rel) = resolve_rel(&obj_dir, &written) else {
+                record(SceneError::MalformedObj {
+                    message: format!("mtllib path {written:?} leaves the scene directory"),
+                    line: None,
+                    path: obj_path.clone(),
                 });
                 return Err(tobj::LoadError::OpenFileFailed);
-            }
-            Err(e) => {
-                record(e);
-                return Err(tobj::LoadError::ReadError);
-            }
-        };
-        match tobj::load_mtl_buf(&mut Cursor::new(bytes)) {
-            Ok((mats, map)) => {
-                let mut dirs = material_dir.borrow_mut();
-                for m in &mats {
-                    dirs.insert(m.name.clone(), parent_rel(&rel).to_string());
+            };
+            let bytes = match src.read(&rel) {
+                Ok(Some(b)) => b,
+                Ok(None) => {
+                    record(SceneError::MissingFile {
+                        what: format!("MTL file (mtllib {written:?} in {})", obj_path.display()),
+                        path: src.path(&rel),
+                    });
+                    return Err(tobj::LoadError::OpenFileFailed);
                 }
-                Ok((mats, map))
-            }
-            Err(e) => {
+                Err(e) => {
+                    record(e);
+                    return Err(tobj::LoadError::ReadError);
+                }
+            };
+            if let Err(message) = check_mtl(&bytes) {
                 record(SceneError::MalformedMtl {
-                    message: e.to_string(),
+                    message,
                     path: src.path(&rel),
                 });
-                Err(e)
+                return Err(tobj::LoadError::MaterialParseError);
             }
-        }
-    });
+            match tobj::load_mtl_buf(&mut Cursor::new(bytes)) {
+                Ok((mats, map)) => {
+                    let mut dirs = material_dir.borrow_mut();
+                    for m in &mats {
+                        dirs.insert(m.name.clone(), parent_rel(&rel).to_string());
+                    }
+                    Ok((mats, map))
+                }
+                Err(e) => {
+                    record(SceneError::MalformedMtl {
+                        message: e.to_string(),
+                        path: src.path(&rel),
+                    });
+                    Err(e)
+                }
+            }
+        })
+    }))
+    .map_err(|_| SceneError::MalformedObj {
+        message: "the OBJ parser failed on this file".into(),
+        line: None,
+        path: obj_path.clone(),
+    })?;
     if let Some(e) = mtl_error.into_inner() {
         return Err(e);
     }
@@ -747,6 +781,9 @@ pub fn load_from(src: &SceneFiles) -> Result<Scene, SceneError> {
         });
     }
 
+    if per_object.values().all(Vec::is_empty) {
+        return Err(SceneError::Empty { path: obj_path });
+    }
     let removable: BTreeSet<&str> = meta.removable.iter().map(String::as_str).collect();
     let missing: Vec<String> = meta
         .removable
@@ -785,9 +822,6 @@ pub fn load_from(src: &SceneFiles) -> Result<Scene, SceneError> {
             triangles: start..triangles.len() as u32,
             bounds: ob,
         });
-    }
-    if triangles.is_empty() {
-        return Err(SceneError::Empty { path: obj_path });
     }
 
     let content_hash = src.content_hash();

@@ -1,0 +1,367 @@
+//! Scene format: loading, content hashes, generated houses, world variants
+//! and every bad input the loader must refuse.
+
+mod common;
+
+use std::fs;
+use std::path::Path;
+
+use rpf_scenes::format::{self, SIDECAR};
+use rpf_scenes::house;
+use rpf_scenes::{SceneError, Split, load_scene};
+
+fn load_err(dir: &Path) -> String {
+    match load_scene(dir) {
+        Ok(_) => panic!(
+            "scene in {} loaded but should have been refused",
+            dir.display()
+        ),
+        Err(e) => e.to_string(),
+    }
+}
+
+#[test]
+fn hand_built_room_loads() {
+    let t = tempfile::tempdir().unwrap();
+    common::write_room(t.path());
+    let s = load_scene(t.path()).unwrap();
+    assert_eq!(s.meta.id, "room");
+    assert_eq!(s.objects.len(), 6);
+    // floor 6 faces + 4 walls x 6 + crate 6, two triangles each.
+    assert_eq!(s.triangles.len(), 6 * 6 * 2);
+    let c = &s.objects[s.object_index("crate_0").unwrap()];
+    assert!(c.removable);
+    assert!(!s.objects[s.object_index("wall_e").unwrap()].removable);
+    assert_eq!(s.textures.len(), 1);
+    assert_eq!(s.textures[0].name, "tex/wood.png");
+    assert_eq!((s.textures[0].width, s.textures[0].height), (4, 4));
+    let red = s.materials.iter().find(|m| m.name == "red").unwrap();
+    assert_eq!(red.diffuse, [0.9, 0.1, 0.1]);
+    assert!((s.bounds.max[0] - 4.0).abs() < 1e-6 && (s.bounds.max[2] - 2.5).abs() < 1e-6);
+}
+
+#[test]
+fn units_and_y_up_are_converted() {
+    let t = tempfile::tempdir().unwrap();
+    let a = t.path().join("m");
+    common::write_room(&a);
+    // The same room in centimetres with y up: (x, y, z) -> (x, z, -y) * 100.
+    let b = t.path().join("cm");
+    common::write_room(&b);
+    let obj: String = common::room_obj()
+        .lines()
+        .map(|l| {
+            if let Some(rest) = l.strip_prefix("v ") {
+                let v: Vec<f32> = rest
+                    .split_whitespace()
+                    .map(|x| x.parse().unwrap())
+                    .collect();
+                format!("v {} {} {}\n", v[0] * 100.0, v[2] * 100.0, -v[1] * 100.0)
+            } else {
+                format!("{l}\n")
+            }
+        })
+        .collect();
+    fs::write(b.join("scene.obj"), obj).unwrap();
+    let toml = common::ROOM_TOML.replace(
+        "split = \"other\"",
+        "split = \"other\"\nunits = \"cm\"\nup = \"y\"",
+    );
+    fs::write(b.join("scene.toml"), toml).unwrap();
+    let sa = load_scene(&a).unwrap();
+    let sb = load_scene(&b).unwrap();
+    assert_eq!(sa.triangles.len(), sb.triangles.len());
+    for (ta, tb) in sa.triangles.iter().zip(&sb.triangles) {
+        for k in 0..3 {
+            for d in 0..3 {
+                assert!(
+                    (ta.v[k][d] - tb.v[k][d]).abs() < 1e-4,
+                    "{:?} vs {:?}",
+                    ta.v,
+                    tb.v
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn generated_house_round_trips_through_disk() {
+    let files = house::generate_house(Split::Train, 0).unwrap();
+    let again = house::generate_house(Split::Train, 0).unwrap();
+    assert_eq!(files, again, "generation must be deterministic");
+    let t = tempfile::tempdir().unwrap();
+    let dir = t.path().join("train-0000");
+    files.write_to(&dir).unwrap();
+    let from_disk = load_scene(&dir).unwrap();
+    let from_mem = format::load_from(&files).unwrap();
+    assert_eq!(from_disk.content_hash, files.content_hash());
+    assert_eq!(from_disk.content_hash, from_mem.content_hash);
+    assert_eq!(from_disk.triangles, from_mem.triangles);
+    assert_eq!(from_disk.materials, from_mem.materials);
+    assert_eq!(from_disk.textures, from_mem.textures);
+    assert_eq!(
+        from_disk.meta.generator.as_ref().unwrap().seed,
+        house::house_seed(Split::Train, 0)
+    );
+    assert!(from_disk.objects.len() > 20, "a house has many objects");
+    assert!(from_disk.objects.iter().any(|o| o.removable));
+    assert!(
+        from_disk
+            .objects
+            .iter()
+            .any(|o| o.name.starts_with("picture_"))
+    );
+    // Rewriting identical content keeps the hash; the directory is complete.
+    files.write_to(&dir).unwrap();
+    assert_eq!(format::content_hash(&dir).unwrap(), files.content_hash());
+    let names: Vec<_> = fs::read_dir(t.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(
+        names.len(),
+        1,
+        "no temporary directories left behind: {names:?}"
+    );
+}
+
+#[test]
+fn splits_use_disjoint_seeds_and_differ() {
+    let mut seeds = std::collections::BTreeSet::new();
+    for split in [Split::Train, Split::Val, Split::Test] {
+        for i in [0, 1, 1000, u32::MAX] {
+            assert!(seeds.insert(house::house_seed(split, i)));
+        }
+    }
+    let a = house::generate_house(Split::Train, 3).unwrap();
+    let b = house::generate_house(Split::Test, 3).unwrap();
+    assert_ne!(a.content_hash(), b.content_hash());
+}
+
+#[test]
+fn content_hash_is_stable_and_sensitive() {
+    let t = tempfile::tempdir().unwrap();
+    let root = t.path();
+    let outcomes = house::generate_split(root, Split::Val, 0..2, &|| {}).unwrap();
+    assert_eq!(outcomes.len(), 2);
+    let a = house::house_dir(root, Split::Val, 0);
+    let b = house::house_dir(root, Split::Val, 1);
+    let ha = format::content_hash(&a).unwrap();
+    let hb = format::content_hash(&b).unwrap();
+    assert_ne!(ha, hb);
+
+    // Independent of location, timestamps and hidden files.
+    let moved = root.join("elsewhere");
+    fs::create_dir_all(&moved).unwrap();
+    let copy = moved.join("copy");
+    house::generate_house(Split::Val, 0)
+        .unwrap()
+        .write_to(&copy)
+        .unwrap();
+    assert_eq!(format::content_hash(&copy).unwrap(), ha);
+    fs::write(a.join(".DS_Store"), b"junk").unwrap();
+    let obj = fs::read(a.join("scene.obj")).unwrap();
+    fs::write(a.join("scene.obj"), &obj).unwrap(); // new mtime, same bytes
+    assert_eq!(format::content_hash(&a).unwrap(), ha);
+
+    // One byte of one texture changes that scene's hash and no other.
+    let tex = a.join("textures/wall_0.png");
+    let mut bytes = fs::read(&tex).unwrap();
+    let last = bytes.len() - 1;
+    bytes[last] ^= 1;
+    fs::write(&tex, &bytes).unwrap();
+    assert_ne!(format::content_hash(&a).unwrap(), ha);
+    assert_eq!(format::content_hash(&b).unwrap(), hb);
+
+    // Regenerating restores the house and reports the untouched one.
+    let again = house::generate_split(root, Split::Val, 0..2, &|| {}).unwrap();
+    assert!(matches!(again[0], house::GenOutcome::Written { .. }));
+    assert!(matches!(again[1], house::GenOutcome::Unchanged { .. }));
+    assert_eq!(format::content_hash(&a).unwrap(), ha);
+}
+
+#[test]
+fn world_variants_are_nested() {
+    let files = house::generate_house(Split::Train, 1).unwrap();
+    let s = format::load_from(&files).unwrap();
+    let rs = [0.0, 0.1, 0.3, 0.5, 0.7, 0.9, 1.0];
+    let masks: Vec<_> = rs.iter().map(|&r| s.variant(r)).collect();
+    for w in masks.windows(2) {
+        for i in 0..s.objects.len() {
+            assert!(
+                !w[0].present(i) || w[1].present(i),
+                "variants must be nested"
+            );
+        }
+    }
+    assert!(masks[0].count() < masks[6].count());
+    assert_eq!(masks[6], s.all_objects());
+    for (i, o) in s.objects.iter().enumerate() {
+        if !o.removable {
+            assert!(
+                masks[0].present(i),
+                "fixed object {} must always be present",
+                o.name
+            );
+        }
+        assert_eq!(o.u, format::object_u(&s.meta.id, &o.name));
+        assert!((0.0..1.0).contains(&o.u));
+    }
+    // About half of the removable objects are present at r = 0.5.
+    let removable = s.objects.iter().filter(|o| o.removable).count();
+    let at_half = s
+        .objects
+        .iter()
+        .enumerate()
+        .filter(|(i, o)| o.removable && masks[3].present(*i))
+        .count();
+    assert!(
+        at_half > 0 && at_half < removable,
+        "{at_half} of {removable}"
+    );
+}
+
+/// Write the room, let `edit` break it, and return the loader's message.
+fn broken(edit: impl FnOnce(&Path)) -> String {
+    let t = tempfile::tempdir().unwrap();
+    common::write_room(t.path());
+    edit(t.path());
+    load_err(t.path())
+}
+
+#[test]
+fn missing_files_are_named() {
+    let e = broken(|d| fs::remove_file(d.join(SIDECAR)).unwrap());
+    assert!(
+        e.contains("missing scene sidecar") && e.contains("scene.toml"),
+        "{e}"
+    );
+    let e = broken(|d| fs::remove_file(d.join("scene.obj")).unwrap());
+    assert!(
+        e.contains("missing OBJ file") && e.contains("scene.obj"),
+        "{e}"
+    );
+    let e = broken(|d| fs::remove_file(d.join("room.mtl")).unwrap());
+    assert!(
+        e.contains("missing MTL file") && e.contains("room.mtl"),
+        "{e}"
+    );
+    let e = broken(|d| fs::remove_file(d.join("tex/wood.png")).unwrap());
+    assert!(
+        e.contains("bad texture")
+            && e.contains("\"wood\"")
+            && e.contains("wood.png")
+            && e.contains("not found"),
+        "{e}"
+    );
+    let e = load_err(Path::new("/nonexistent/scene/dir"));
+    assert!(e.contains("missing scene directory"), "{e}");
+}
+
+#[test]
+fn malformed_files_are_named() {
+    let e = broken(|d| {
+        let obj = common::room_obj().replacen("v 0 0 -0.02", "v 0 zero -0.02", 1);
+        fs::write(d.join("scene.obj"), obj).unwrap();
+    });
+    assert!(
+        e.contains("malformed OBJ at line 4") && e.contains("scene.obj"),
+        "{e}"
+    );
+    let e = broken(|d| {
+        fs::write(d.join("scene.obj"), common::room_obj() + "f 1 2 999\n").unwrap();
+    });
+    assert!(
+        e.contains("malformed OBJ") && e.contains("scene.obj"),
+        "{e}"
+    );
+    let e = broken(|d| {
+        fs::write(
+            d.join("scene.obj"),
+            common::room_obj().replace("usemtl red", "usemtl crimson"),
+        )
+        .unwrap();
+    });
+    assert!(
+        e.contains("\"crimson\"") && e.contains("not defined") && e.contains("scene.obj"),
+        "{e}"
+    );
+    let e = broken(|d| fs::write(d.join("room.mtl"), "newmtl grey\nKd 0.5 0.5\n").unwrap());
+    assert!(e.contains("malformed MTL") && e.contains("room.mtl"), "{e}");
+    let e = broken(|d| fs::write(d.join("tex/wood.png"), b"not a png").unwrap());
+    assert!(e.contains("cannot decode") && e.contains("wood.png"), "{e}");
+    let e = broken(|d| fs::write(d.join(SIDECAR), "format = 1\nid = \"x\"\nsplit = \"other\"\n").unwrap());
+    assert!(
+        e.contains("invalid scene sidecar") && e.contains("spawn") && e.contains("scene.toml"),
+        "{e}"
+    );
+    let e = broken(|d| {
+        fs::write(
+            d.join(SIDECAR),
+            common::ROOM_TOML.replace("format = 1", "format = 9"),
+        )
+        .unwrap()
+    });
+    assert!(e.contains("format version 9"), "{e}");
+    let e = broken(|d| {
+        fs::write(
+            d.join(SIDECAR),
+            common::ROOM_TOML.replace("min = [0.1, 0.1]", "min = [5.0, 0.1]"),
+        )
+        .unwrap()
+    });
+    assert!(e.contains("spawn region"), "{e}");
+}
+
+#[test]
+fn bad_geometry_is_refused() {
+    let e = broken(|d| {
+        let obj = common::room_obj().replacen("v 4 0 -0.02", "v NaN 0 -0.02", 1);
+        fs::write(d.join("scene.obj"), obj).unwrap();
+    });
+    assert!(
+        e.contains("bad geometry") && e.contains("\"floor\"") && e.contains("non-finite"),
+        "{e}"
+    );
+    // A degenerate (zero-area) face.
+    let degenerate =
+        common::room_obj() + "o sliver\nusemtl grey\nv 1 1 1\nv 1 1 1\nv 2 2 2\nf 49 50 51\n";
+    let e = broken(|d| fs::write(d.join("scene.obj"), &degenerate).unwrap());
+    assert!(
+        e.contains("bad geometry") && e.contains("\"sliver\"") && e.contains("zero area"),
+        "{e}"
+    );
+    // ... which can be dropped on request.
+    let t = tempfile::tempdir().unwrap();
+    common::write_room(t.path());
+    fs::write(t.path().join("scene.obj"), &degenerate).unwrap();
+    fs::write(
+        t.path().join(SIDECAR),
+        common::ROOM_TOML.replace("format = 1", "format = 1\nskip_degenerate = true"),
+    )
+    .unwrap();
+    let s = load_scene(t.path()).unwrap();
+    assert!(s.object_index("sliver").is_none());
+}
+
+#[test]
+fn empty_scene_and_absent_objects_are_refused() {
+    let e = broken(|d| fs::write(d.join("scene.obj"), "mtllib room.mtl\n# nothing\n").unwrap());
+    assert!(e.contains("empty scene") && e.contains("scene.obj"), "{e}");
+    let e = broken(|d| {
+        fs::write(
+            d.join(SIDECAR),
+            common::ROOM_TOML.replace("[\"crate_0\"]", "[\"crate_0\", \"sofa_9\"]"),
+        )
+        .unwrap();
+    });
+    assert!(
+        e.contains("sofa_9") && e.contains("absent") && e.contains("scene.toml"),
+        "{e}"
+    );
+    match load_scene(Path::new("/nonexistent")) {
+        Err(SceneError::MissingFile { .. }) => {}
+        other => panic!("{other:?}"),
+    }
+}
