@@ -1,0 +1,151 @@
+//! Dataset manifests: which shards make a dataset, by content key.
+//!
+//! `manifests/datasets/<name>.json` lists every shard of a dataset with its
+//! key (what determines its content), the blake3 hash of the file's bytes,
+//! its row count and the scenes it was made from. Shard files live at
+//! `<dataset dir>/shards/<key>.parquet`; the manifest never records absolute
+//! paths or times, so it is identical whichever machine made the shards.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use rpf_core::ContentHash;
+use serde::{Deserialize, Serialize};
+
+use crate::error::DatagenError;
+
+/// Manifest format version.
+pub const MANIFEST_FORMAT: u32 = 1;
+
+/// A scene a shard was made from.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize, PartialOrd, Ord)]
+pub struct SceneRef {
+    /// Scene id.
+    pub id: String,
+    /// Scene content hash.
+    pub hash: ContentHash,
+}
+
+/// One shard of a dataset.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ShardEntry {
+    /// Position of the shard in the dataset.
+    pub index: u32,
+    /// Content key: blake3 of everything that determines the shard.
+    pub key: ContentHash,
+    /// blake3 of the shard file's bytes.
+    pub file_hash: ContentHash,
+    /// Episodes in the shard.
+    pub rows: u64,
+    /// Size of the file in bytes.
+    pub bytes: u64,
+    /// Scenes the episodes come from.
+    pub scenes: Vec<SceneRef>,
+}
+
+/// A dataset manifest.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct DatasetManifest {
+    /// Manifest format version.
+    pub format: u32,
+    /// Dataset name.
+    pub name: String,
+    /// blake3 of the canonical resolved config.
+    pub config_hash: ContentHash,
+    /// The resolved config.
+    pub config: serde_json::Value,
+    /// Shards in index order.
+    pub shards: Vec<ShardEntry>,
+}
+
+impl DatasetManifest {
+    /// Total episodes.
+    pub fn rows(&self) -> u64 {
+        self.shards.iter().map(|s| s.rows).sum()
+    }
+
+    /// Hash of the manifest's canonical JSON (what a training run records).
+    pub fn hash(&self) -> ContentHash {
+        ContentHash::of_bytes(&self.to_json())
+    }
+
+    /// Canonical pretty JSON with a trailing newline.
+    pub fn to_json(&self) -> Vec<u8> {
+        let mut v = serde_json::to_vec_pretty(self).unwrap_or_default();
+        v.push(b'\n');
+        v
+    }
+
+    /// Read a manifest.
+    pub fn read(path: &Path) -> Result<Self, DatagenError> {
+        let bytes = rpf_core::fsio::read(path)?;
+        let m: DatasetManifest = serde_json::from_slice(&bytes).map_err(|e| DatagenError::Invalid {
+            what: "dataset manifest",
+            message: e.to_string(),
+            path: path.to_path_buf(),
+        })?;
+        if m.format != MANIFEST_FORMAT {
+            return Err(DatagenError::Invalid {
+                what: "dataset manifest",
+                message: format!("format {} is not supported (expected {MANIFEST_FORMAT})", m.format),
+                path: path.to_path_buf(),
+            });
+        }
+        let mut seen = BTreeMap::new();
+        for s in &m.shards {
+            if let Some(prev) = seen.insert(s.index, s.key) {
+                return Err(DatagenError::Invalid {
+                    what: "dataset manifest",
+                    message: format!("shard index {} appears twice ({} and {})", s.index, prev.short(12), s.key.short(12)),
+                    path: path.to_path_buf(),
+                });
+            }
+        }
+        Ok(m)
+    }
+
+    /// Write atomically.
+    pub fn write(&self, path: &Path) -> Result<(), DatagenError> {
+        rpf_core::fsio::atomic_write(path, &self.to_json())?;
+        Ok(())
+    }
+}
+
+/// Path of a shard file inside a dataset directory.
+pub fn shard_path(dataset_dir: &Path, key: &ContentHash) -> PathBuf {
+    dataset_dir.join("shards").join(format!("{}.parquet", key.to_hex()))
+}
+
+/// Result of checking one shard against its manifest entry.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum ShardStatus {
+    /// Present, hash and row count match.
+    Ok,
+    /// No file at the shard's path.
+    Missing,
+    /// The file's bytes do not hash to the recorded value.
+    HashMismatch {
+        /// Hash of the file on disk.
+        found: ContentHash,
+    },
+    /// The file cannot be read as a shard or has the wrong row count.
+    Unreadable(String),
+}
+
+/// Check one shard file against its entry: content hash first, then that
+/// the footer reads and the row count matches.
+pub fn check_shard(dataset_dir: &Path, entry: &ShardEntry) -> ShardStatus {
+    let path = shard_path(dataset_dir, &entry.key);
+    if !path.is_file() {
+        return ShardStatus::Missing;
+    }
+    match rpf_core::fsio::hash_file(&path) {
+        Err(e) => ShardStatus::Unreadable(e.to_string()),
+        Ok(h) if h != entry.file_hash => ShardStatus::HashMismatch { found: h },
+        Ok(_) => match crate::shard::ShardReader::open(&path) {
+            Err(e) => ShardStatus::Unreadable(e.to_string()),
+            Ok(r) if r.rows != entry.rows => ShardStatus::Unreadable(format!("{} rows, manifest says {}", r.rows, entry.rows)),
+            Ok(_) => ShardStatus::Ok,
+        },
+    }
+}
