@@ -1,0 +1,8 @@
+//! Integration tests of rpf-sim: one test binary, one module per topic.
+
+mod common;
+mod episodes;
+mod expert;
+mod geodesic;
+mod metrics;
+mod noise;
