@@ -53,7 +53,7 @@ use serde::{Deserialize, Serialize};
 use crate::action::{Action, STEP};
 use crate::error::SimError;
 use crate::expert::CostField;
-use crate::lattice::{HEADINGS, heading_angle};
+use crate::lattice::heading_angle;
 use crate::noise::{DEFAULT_NOISE, NoiseModel};
 use crate::world::World;
 
@@ -451,7 +451,11 @@ impl<'a> Sampler<'a> {
                 reason = e.to_string();
                 continue;
             }
-            let candidates = self.demo_field.states_with_cost(j as u16);
+            let candidates = if self.demo_field.max_cost() == j as u16 {
+                self.demo_field.last_layer_states()
+            } else {
+                Vec::new()
+            };
             if candidates.is_empty() {
                 reason = format!("no start {j} actions from the goal");
                 continue;
@@ -460,11 +464,11 @@ impl<'a> Sampler<'a> {
             for _ in 0..MAX_STARTS {
                 stats.starts += 1;
                 let s = candidates[rng.index(candidates.len())];
-                let (cx, cy) = planner.lattice.cell_xy(s / HEADINGS as u32);
+                let (cx, cy) = (s.cx, s.cy);
                 let cell = grid.config.cell;
                 let x = grid.origin[0] + (cx as f64 + rng.uniform()) * cell;
                 let y = grid.origin[1] + (cy as f64 + rng.uniform()) * cell;
-                let start = Pose::new(x, y, heading_angle((s % HEADINGS as u32) as usize));
+                let start = Pose::new(x, y, heading_angle(s.k));
                 let Some(reference) = walk(planner, &self.demo_field, j, start, &mut rng) else {
                     reason = "reference walk did not take exactly J optimal actions".into();
                     continue;

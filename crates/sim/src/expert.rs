@@ -28,7 +28,7 @@ use rpf_core::Pose;
 
 use crate::action::{Action, ActionMask};
 use crate::error::SimError;
-use crate::lattice::{HEADINGS, NO_CELL};
+use crate::lattice::HEADINGS;
 use crate::world::World;
 
 /// Radius (m) of the goal region around the goal position.
@@ -37,20 +37,38 @@ pub const GOAL_RADIUS: f64 = 0.20;
 /// Cost of a state from which the goal region cannot be reached.
 pub const UNREACHABLE: u16 = u16::MAX;
 
-/// Cost-to-go of every lattice state of one world to one goal region.
+/// A lattice state: grid cell (column, row) and heading index.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct LatticeState {
+    /// Grid column.
+    pub cx: usize,
+    /// Grid row.
+    pub cy: usize,
+    /// Heading index (0..12, k * 30 deg).
+    pub k: usize,
+}
+
+/// Cost-to-go of every lattice state of one world to one goal region,
+/// stored per heading over the lattice's padded grid (`u16`, O(1) look-up).
 /// Reusable: [`World::cost_field_into`] overwrites it in place without
 /// allocating.
 #[derive(Clone, Debug, Default)]
 pub struct CostField {
     goal: (f64, f64),
+    /// Cost of heading k, padded cell p at `k * plane + p`.
     cost: Vec<u16>,
+    plane: usize,
+    stride: usize,
+    pad: usize,
     /// Search scratch: per-heading bitmaps of visited states, of the
-    /// current layer and of the next layer.
+    /// current layer and of the next layer. After a search, `frontier`
+    /// holds the last layer.
     visited: Vec<u64>,
     frontier: Vec<u64>,
     next: Vec<u64>,
-    /// Reached states in order of cost.
-    queue: Vec<u32>,
+    row_words: usize,
+    words: usize,
+    last_layer: u16,
     reached: usize,
     goal_states: usize,
     bound: u16,
@@ -67,14 +85,18 @@ impl CostField {
         self.goal
     }
 
-    /// Cost of a lattice state ([`UNREACHABLE`] if none).
-    pub fn state_cost(&self, state: u32) -> u16 {
-        self.cost[state as usize]
-    }
-
-    /// Costs of all states, `cell id * 12 + heading`.
-    pub fn costs(&self) -> &[u16] {
-        &self.cost
+    /// Cost of a lattice state ([`UNREACHABLE`] if it cannot reach the goal
+    /// region or is not a lattice state).
+    pub fn cost(&self, s: LatticeState) -> u16 {
+        if self.cost.is_empty() || s.k >= HEADINGS {
+            return UNREACHABLE;
+        }
+        let width = self.stride - 2 * self.pad;
+        let height = self.plane / self.stride - 2 * self.pad;
+        if s.cx >= width || s.cy >= height {
+            return UNREACHABLE;
+        }
+        self.cost[s.k * self.plane + (s.cy + self.pad) * self.stride + s.cx + self.pad]
     }
 
     /// Number of states from which the goal region is reachable (goal
@@ -95,13 +117,39 @@ impl CostField {
         self.bound
     }
 
-    /// The states of cost `c`, in search order (reached states are stored
-    /// sorted by cost).
-    pub fn states_with_cost(&self, c: u16) -> &[u32] {
-        let q = &self.queue[..self.reached];
-        let lo = q.partition_point(|&s| self.cost[s as usize] < c);
-        let hi = q.partition_point(|&s| self.cost[s as usize] <= c);
-        &q[lo..hi]
+    /// Largest cost of any reached state.
+    pub fn max_cost(&self) -> u16 {
+        self.last_layer
+    }
+
+    /// The states of the largest cost ([`CostField::max_cost`]), by
+    /// heading, then row, then column: for a search bounded at J that
+    /// reached J, every state J actions from the goal region.
+    pub fn last_layer_states(&self) -> Vec<LatticeState> {
+        let mut out = Vec::new();
+        let rw = self.row_words;
+        for k in 0..HEADINGS {
+            let layer = &self.frontier[k * self.words..(k + 1) * self.words];
+            for (local, &word) in layer.iter().enumerate() {
+                let mut b = word;
+                while b != 0 {
+                    let col = (local % rw - 1) * 64 + b.trailing_zeros() as usize;
+                    b &= b - 1;
+                    out.push(LatticeState {
+                        cx: col - self.pad,
+                        cy: local / rw - self.pad,
+                        k,
+                    });
+                }
+            }
+        }
+        out
+    }
+
+    /// Cost at a padded cell and heading, for the world's own look-ups.
+    #[inline]
+    pub(crate) fn at(&self, padded: usize, k: usize) -> u16 {
+        self.cost[k * self.plane + padded]
     }
 }
 
@@ -155,16 +203,20 @@ impl World {
         field: &mut CostField,
     ) -> Result<(), SimError> {
         let lat = &self.lattice;
-        let n = lat.state_count();
         let (rows, rw, pad) = lat.bitmap_shape();
         let stride = lat.stride();
+        let plane = rows * stride;
         let words = rows * rw;
         field.goal = goal;
         field.bound = max_cost;
+        field.plane = plane;
+        field.stride = stride;
+        field.pad = pad;
+        field.row_words = rw;
+        field.words = words;
+        field.last_layer = 0;
         field.cost.clear();
-        field.cost.resize(n, UNREACHABLE);
-        field.queue.clear();
-        field.queue.reserve(n);
+        field.cost.resize(HEADINGS * plane, UNREACHABLE);
         let mut visited = std::mem::take(&mut field.visited);
         let mut frontier = std::mem::take(&mut field.frontier);
         let mut next = std::mem::take(&mut field.next);
@@ -172,13 +224,11 @@ impl World {
             b.clear();
             b.resize(HEADINGS * words, 0);
         }
-        let bit_of = |cx: usize, cy: usize| {
-            let (row, col) = (cy + pad, cx + pad);
-            (row * rw + 1 + col / 64, 1u64 << (col % 64))
-        };
         // Goal states.
         let grid = &self.grid;
         let reach = (GOAL_RADIUS / grid.config.cell).ceil() as i64 + 1;
+        let mut goal_cells = 0;
+        let (mut lo_row, mut hi_row) = (usize::MAX, 0);
         if let Some((gx, gy)) = grid.cell_of(goal.0, goal.1) {
             for cy in (gy as i64 - reach)..=(gy as i64 + reach) {
                 for cx in (gx as i64 - reach)..=(gx as i64 + reach) {
@@ -186,26 +236,28 @@ impl World {
                         continue;
                     }
                     let (cx, cy) = (cx as usize, cy as usize);
-                    let Some(id) = lat.cell_id(cx, cy) else {
+                    if lat.cell_id(cx, cy).is_none() {
                         continue;
-                    };
+                    }
                     let (x, y) = grid.cell_center(cx, cy);
                     if (x - goal.0).hypot(y - goal.1) <= GOAL_RADIUS {
-                        let (w, bit) = bit_of(cx, cy);
+                        let (row, col) = (cy + pad, cx + pad);
+                        let (w, bit) = (row * rw + 1 + col / 64, 1u64 << (col % 64));
                         for k in 0..HEADINGS {
-                            let s = id * HEADINGS as u32 + k as u32;
-                            field.cost[s as usize] = 0;
-                            field.queue.push(s);
+                            field.cost[k * plane + row * stride + col] = 0;
                             visited[k * words + w] |= bit;
                             frontier[k * words + w] |= bit;
                         }
+                        goal_cells += 1;
+                        lo_row = lo_row.min(row);
+                        hi_row = hi_row.max(row);
                     }
                 }
             }
         }
-        field.goal_states = field.queue.len();
-        if field.queue.is_empty() {
-            field.reached = 0;
+        field.goal_states = goal_cells * HEADINGS;
+        field.reached = field.goal_states;
+        if goal_cells == 0 {
             (field.visited, field.frontier, field.next) = (visited, frontier, next);
             return Err(SimError::GoalNotNavigable {
                 x: goal.0,
@@ -214,9 +266,13 @@ impl World {
                 r: self.r,
             });
         }
-        let index = lat.padded_index();
+        // A state enters layer v + 1 only within `reach` rows of layer v
+        // (the longest forward move), so each layer scans that band.
+        let reach = pad - 1;
         let mut v = 0u16;
         while v < max_cost {
+            let r0 = lo_row.saturating_sub(reach).max(pad);
+            let r1 = (hi_row + reach + 1).min(rows - pad);
             let mut any = 0u64;
             for k in 0..HEADINGS {
                 let (kl, kr) = ((k + HEADINGS - 1) % HEADINGS, (k + 1) % HEADINGS);
@@ -226,10 +282,10 @@ impl World {
                 let fl = &frontier[kl * words..(kl + 1) * words];
                 let fr = &frontier[kr * words..(kr + 1) * words];
                 let out = &mut next[k * words..(k + 1) * words];
-                for r in pad..rows - pad {
+                for r in r0..r1 {
                     for w in 1..rw - 1 {
                         let i = r * rw + w;
-                        let mut acc = fwd[i];
+                        let mut acc = fwd[i] & !vis[i];
                         for &(ox, oy) in dests {
                             if acc == 0 {
                                 break;
@@ -243,43 +299,52 @@ impl World {
                     }
                 }
             }
+            // Rows outside the band of the previous layer may still hold
+            // bits two layers old in `next` (the old frontier): clear them.
+            for k in 0..HEADINGS {
+                next[k * words..k * words + r0 * rw].fill(0);
+                next[k * words + r1 * rw..(k + 1) * words].fill(0);
+            }
             if any == 0 {
                 break;
             }
             v += 1;
+            (lo_row, hi_row) = (usize::MAX, 0);
             for k in 0..HEADINGS {
-                for i in k * words..(k + 1) * words {
-                    let mut b = next[i];
-                    if b == 0 {
-                        continue;
-                    }
-                    visited[i] |= b;
-                    let local = i - k * words;
-                    let (row, w) = (local / rw, local % rw);
-                    let col0 = (w - 1) * 64;
-                    while b != 0 {
-                        let col = col0 + b.trailing_zeros() as usize;
-                        b &= b - 1;
-                        let id = index[row * stride + col];
-                        debug_assert_ne!(id, NO_CELL);
-                        let s = id as usize * HEADINGS + k;
-                        field.cost[s] = v;
-                        field.queue.push(s as u32);
+                let base = k * plane;
+                for r in r0..r1 {
+                    for w in 1..rw - 1 {
+                        let i = k * words + r * rw + w;
+                        let mut b = next[i];
+                        if b == 0 {
+                            continue;
+                        }
+                        visited[i] |= b;
+                        field.reached += b.count_ones() as usize;
+                        lo_row = lo_row.min(r);
+                        hi_row = hi_row.max(r);
+                        let cell0 = base + r * stride + (w - 1) * 64;
+                        while b != 0 {
+                            field.cost[cell0 + b.trailing_zeros() as usize] = v;
+                            b &= b - 1;
+                        }
                     }
                 }
             }
             std::mem::swap(&mut frontier, &mut next);
         }
-        field.reached = field.queue.len();
+        field.last_layer = v;
         (field.visited, field.frontier, field.next) = (visited, frontier, next);
         Ok(())
     }
 
     /// The expert of a cost field computed on this world.
     pub fn expert<'a>(&'a self, field: &'a CostField) -> Result<Expert<'a>, SimError> {
-        if field.cost.len() != self.lattice.state_count() {
+        let (rows, _, _) = self.lattice.bitmap_shape();
+        let expected = HEADINGS * rows * self.lattice.stride();
+        if field.cost.len() != expected || field.stride != self.lattice.stride() {
             return Err(SimError::FieldMismatch {
-                expected: self.lattice.state_count(),
+                expected,
                 found: field.cost.len(),
                 scene: self.scene_id.clone(),
                 r: self.r,
@@ -310,8 +375,8 @@ impl<'a> Expert<'a> {
     /// Lattice cost of the state of `pose`; None if the position is not
     /// navigable or the goal is unreachable from that state.
     pub fn state_cost(&self, pose: &Pose) -> Option<u16> {
-        let s = self.world.state_of(pose)?;
-        let c = self.field.cost[s as usize];
+        let (padded, k) = self.world.padded_state_of(pose)?;
+        let c = self.field.at(padded, k);
         (c != UNREACHABLE).then_some(c)
     }
 

@@ -279,9 +279,16 @@ impl Lattice {
         &self.shapes[k].swept
     }
 
-    /// Padded grid cell -> compact id ([`NO_CELL`] if none).
-    pub(crate) fn padded_index(&self) -> &[u32] {
-        &self.index
+    /// Padded index of grid cell (cx, cy) (inside the grid).
+    #[inline]
+    pub(crate) fn padded_cell(&self, cx: usize, cy: usize) -> usize {
+        (cy + self.pad) * self.stride + cx + self.pad
+    }
+
+    /// Is this padded cell a lattice cell?
+    #[inline]
+    pub(crate) fn is_padded_cell(&self, p: usize) -> bool {
+        self.index[p] != NO_CELL
     }
 
     /// Bitmap geometry: (padded rows, words per row, border width).

@@ -52,7 +52,7 @@ pub use episode::{
     homing_actions, homing_poses,
 };
 pub use error::SimError;
-pub use expert::{CostField, Expert, GOAL_RADIUS, UNREACHABLE};
+pub use expert::{CostField, Expert, GOAL_RADIUS, LatticeState, UNREACHABLE};
 pub use geodesic::GeodesicField;
 pub use lattice::{HEADINGS, Lattice, heading_angle, heading_index};
 pub use metrics::{Aggregate, BootstrapConfig, EpisodeMetrics, Estimate, aggregate};

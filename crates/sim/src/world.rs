@@ -5,7 +5,8 @@ use rpf_core::{ContentHash, Pose, Stream, wrap_angle};
 use rpf_scenes::{NavConfig, NavGrid, Scene};
 
 use crate::action::Action;
-use crate::lattice::{HEADINGS, Lattice, heading_index};
+use crate::expert::LatticeState;
+use crate::lattice::{Lattice, heading_index};
 use crate::noise::{Actuation, NoiseModel};
 
 /// One world variant `r` of a scene, ready for simulation: built once and
@@ -118,13 +119,27 @@ impl World {
         self.apply(pose, action, Actuation::nominal(action))
     }
 
-    /// The lattice state of a continuous pose: the navigable cell
-    /// containing its position and the nearest of the 12 headings, as
-    /// `cell id * 12 + heading`. None if the position is not navigable.
-    pub fn state_of(&self, pose: &Pose) -> Option<u32> {
+    /// The lattice state of a continuous pose: the lattice cell containing
+    /// its position and the nearest of the 12 headings. None if the
+    /// position is not on the lattice (not navigable).
+    pub fn state_of(&self, pose: &Pose) -> Option<LatticeState> {
         let (cx, cy) = self.grid.cell_of(pose.x, pose.y)?;
-        let id = self.lattice.cell_id(cx, cy)?;
-        Some(id * HEADINGS as u32 + heading_index(pose.theta) as u32)
+        self.lattice.cell_id(cx, cy)?;
+        Some(LatticeState {
+            cx,
+            cy,
+            k: heading_index(pose.theta),
+        })
+    }
+
+    /// [`World::state_of`] as (padded cell, heading), for field look-ups.
+    #[inline]
+    pub(crate) fn padded_state_of(&self, pose: &Pose) -> Option<(usize, usize)> {
+        let (cx, cy) = self.grid.cell_of(pose.x, pose.y)?;
+        let p = self.lattice.padded_cell(cx, cy);
+        self.lattice
+            .is_padded_cell(p)
+            .then(|| (p, heading_index(pose.theta)))
     }
 
     /// Can the robot stand at this position?

@@ -2,8 +2,8 @@
 
 use rpf_core::Pose;
 use rpf_sim::{
-    Action, ActionMask, CostField, ExpertPolicy, GOAL_RADIUS, HEADINGS, UNREACHABLE, World,
-    heading_angle,
+    Action, ActionMask, CostField, ExpertPolicy, GOAL_RADIUS, HEADINGS, LatticeState, UNREACHABLE,
+    World, heading_angle,
 };
 
 use crate::common::{house_world, room};
@@ -210,19 +210,31 @@ fn unreachable_goals_are_reported() {
     assert!(ex.good_actions(&inside_wall).is_empty());
 }
 
-/// Straightforward queue-based robust search, to check the bitmap one.
+/// All lattice states of a world, in compact order.
+fn states(world: &World) -> Vec<LatticeState> {
+    let lat = &world.lattice;
+    (0..lat.cell_count() as u32)
+        .flat_map(|id| {
+            let (cx, cy) = lat.cell_xy(id);
+            (0..HEADINGS).map(move |k| LatticeState { cx, cy, k })
+        })
+        .collect()
+}
+
+/// Straightforward queue-based robust search, to check the bitmap one;
+/// seeded with the field's goal states. Costs in compact order.
 fn reference_costs(world: &World, field: &CostField) -> Vec<u16> {
     let lat = &world.lattice;
     let n = lat.state_count();
     let mut cost = vec![UNREACHABLE; n];
     let mut pending = vec![0u8; n];
     let mut queue = Vec::new();
-    for s in 0..n {
+    for (s, st) in states(world).into_iter().enumerate() {
         let (id, k) = ((s / HEADINGS) as u32, s % HEADINGS);
         if lat.has_forward(id, k) {
             pending[s] = lat.forward_destinations(k).len() as u8;
         }
-        if field.costs()[s] == 0 {
+        if field.cost(st) == 0 {
             cost[s] = 0;
             queue.push(s);
         }
@@ -263,6 +275,10 @@ fn reference_costs(world: &World, field: &CostField) -> Vec<u16> {
     cost
 }
 
+fn field_costs(world: &World, field: &CostField) -> Vec<u16> {
+    states(world).into_iter().map(|s| field.cost(s)).collect()
+}
+
 #[test]
 fn bitmap_search_matches_a_plain_queue_search() {
     let world = house_world(0.5);
@@ -271,13 +287,38 @@ fn bitmap_search_matches_a_plain_queue_search() {
     for _ in 0..3 {
         let g = world.grid.sample_free(&mut rng, 0.2).unwrap();
         world.cost_field_into(g, &mut field).unwrap();
-        assert_eq!(field.costs(), &reference_costs(world, &field)[..]);
-        assert!(field.reached_states() > world.lattice.state_count() / 2);
+        let got = field_costs(world, &field);
+        assert_eq!(got, reference_costs(world, &field));
+        let reached = got.iter().filter(|&&c| c != UNREACHABLE).count();
+        assert_eq!(reached, field.reached_states());
+        assert!(reached > world.lattice.state_count() / 2);
+        assert_eq!(
+            field.max_cost(),
+            *got.iter().filter(|&&c| c != UNREACHABLE).max().unwrap()
+        );
     }
-    // Hand-built room with a wall, too.
+    // Hand-built room with a wall, too, and a restricted lattice.
     let room = room(8.0, 6.0, &[[3.9, 0.0, 4.1, 4.5]]);
     let f = room.cost_field((6.0, 1.5)).unwrap();
-    assert_eq!(f.costs(), &reference_costs(&room, &f)[..]);
+    assert_eq!(field_costs(&room, &f), reference_costs(&room, &f));
+    let far = room.with_planning_clearance(0.4);
+    let f = far.cost_field((6.0, 1.5)).unwrap();
+    assert_eq!(field_costs(&far, &f), reference_costs(&far, &f));
+    // Non-lattice states read as unreachable.
+    let wall = LatticeState {
+        cx: 80,
+        cy: 10,
+        k: 0,
+    };
+    assert_eq!(f.cost(wall), UNREACHABLE);
+    assert_eq!(
+        f.cost(LatticeState {
+            cx: 100_000,
+            cy: 3,
+            k: 0
+        }),
+        UNREACHABLE
+    );
 }
 
 #[test]
@@ -290,20 +331,19 @@ fn bounded_search_agrees_below_its_bound() {
     let full = world.cost_field(g).unwrap();
     let mut bounded = CostField::new();
     world.cost_field_bounded_into(g, 12, &mut bounded).unwrap();
-    for (a, b) in full.costs().iter().zip(bounded.costs()) {
+    let (a, b) = (field_costs(world, &full), field_costs(world, &bounded));
+    for (a, b) in a.iter().zip(&b) {
         if *a <= 12 {
             assert_eq!(a, b);
         } else {
             assert_eq!(*b, UNREACHABLE);
         }
     }
-    let at12 = bounded.states_with_cost(12);
+    assert_eq!(bounded.max_cost(), 12);
+    let at12 = bounded.last_layer_states();
     assert!(!at12.is_empty());
-    assert!(at12.iter().all(|&s| bounded.state_cost(s) == 12));
-    assert_eq!(
-        at12.len(),
-        full.costs().iter().filter(|&&c| c == 12).count()
-    );
+    assert!(at12.iter().all(|&s| bounded.cost(s) == 12));
+    assert_eq!(at12.len(), a.iter().filter(|&&c| c == 12).count());
 }
 
 #[test]
