@@ -1,6 +1,7 @@
 //! `rpf`: the command-line driver of the pipeline. Every subcommand parses
 //! its arguments and calls into the library crates.
 
+mod episode_cmd;
 mod scenes_cmd;
 
 use anyhow::Result;

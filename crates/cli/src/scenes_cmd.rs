@@ -57,6 +57,8 @@ enum ScenesCommand {
         #[arg(long, default_value_t = 3)]
         px: u32,
     },
+    /// Sample an episode (reference path and task) and print it as JSON.
+    Episode(crate::episode_cmd::EpisodeArgs),
 }
 
 #[derive(Debug, Args)]
@@ -73,6 +75,8 @@ enum BenchCommand {
         #[arg(long, default_value_t = 8)]
         count: u32,
     },
+    /// Expert search, geodesic fields and episode sampling throughput.
+    Expert(crate::episode_cmd::BenchExpertArgs),
 }
 
 fn parse_split(s: &str) -> Result<Split, String> {
@@ -162,6 +166,7 @@ pub fn run(args: ScenesArgs) -> Result<()> {
                 .with_context(|| format!("writing {}", out.display()))?;
             println!("{}", out.display());
         }
+        ScenesCommand::Episode(a) => crate::episode_cmd::run(a)?,
     }
     Ok(())
 }
@@ -186,6 +191,7 @@ pub fn bench(args: BenchArgs) -> Result<()> {
                 bytes as f64 / f64::from(count) / 1e3
             );
         }
+        BenchCommand::Expert(a) => crate::episode_cmd::bench_expert(a)?,
     }
     Ok(())
 }
