@@ -245,7 +245,7 @@ pub fn bench_expert(args: BenchExpertArgs) -> Result<()> {
     let threads = rayon::current_num_threads();
     println!(
         "house      cells  states   grid ms  lattice ms  search ms  bounded ms  geodesic ms  \
-         labels/s (1 core)  episodes/s (1 core)  episodes/s ({threads} threads)"
+         labels/s (1 core)  episodes/s (1 core)  episodes/s ({threads} threads)  goals/ep  starts/ep"
     );
     for index in 0..args.houses {
         let files = house::generate_house(Split::Train, index)?;
@@ -305,8 +305,11 @@ pub fn bench_expert(args: BenchExpertArgs) -> Result<()> {
         config.bucket = args.bucket;
         let t = Instant::now();
         let mut sampler = Sampler::new(&world, &world, config)?;
+        let (mut goals_drawn, mut starts_tried) = (0u64, 0u64);
         for seed in 0..args.episodes {
-            sampler.sample(seed)?;
+            let (_, stats) = sampler.sample(seed)?;
+            goals_drawn += u64::from(stats.goals);
+            starts_tried += u64::from(stats.starts);
         }
         let eps1 = args.episodes as f64 / t.elapsed().as_secs_f64();
         let t = Instant::now();
@@ -321,7 +324,7 @@ pub fn bench_expert(args: BenchExpertArgs) -> Result<()> {
         })?;
         let epsn = args.episodes as f64 / t.elapsed().as_secs_f64();
         println!(
-            "{:<10} {:>5}  {:>6}  {:>7.2}  {:>10.2}  {:>9.2}  {:>10.2}  {:>11.2}  {:>17.0}  {:>19.0}  {:>19.0}",
+            "{:<10} {:>5}  {:>6}  {:>7.2}  {:>10.2}  {:>9.2}  {:>10.2}  {:>11.2}  {:>17.0}  {:>19.0}  {:>19.0}  {:>8.2}  {:>9.2}",
             scene.meta.id,
             world.lattice.cell_count(),
             world.lattice.state_count(),
@@ -332,7 +335,9 @@ pub fn bench_expert(args: BenchExpertArgs) -> Result<()> {
             geodesic_ms,
             labels,
             eps1,
-            epsn
+            epsn,
+            goals_drawn as f64 / args.episodes as f64,
+            starts_tried as f64 / args.episodes as f64
         );
     }
     Ok(())
