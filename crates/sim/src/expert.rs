@@ -3,14 +3,14 @@
 //! **Goal region.** The navigable cells whose centres lie within
 //! [`GOAL_RADIUS`] = 0.20 m (half a forward step) of the goal position, with
 //! any heading. A pose is inside it when the cell containing its position is
-//! one of them. Half a step is the largest radius that still makes the
-//! expert stop close to the goal and the smallest one that a path of 0.40 m
-//! steps cannot jump over when it heads for the goal.
+//! one of them. Half a step is small enough that the expert stops well
+//! inside the 0.8 m success radius, and large enough that a run of 0.40 m
+//! steps aimed at the goal passes through the region.
 //!
 //! **Cost-to-go.** A reverse breadth-first search from the goal states over
-//! the [`Lattice`](crate::Lattice) gives every lattice state the least number of noise-free
-//! actions that reach the goal region ([`CostField`], `u16` per state,
-//! [`UNREACHABLE`] where there is none). Forward edges are robust (see
+//! the [`Lattice`](crate::Lattice) gives every lattice state the least
+//! number of noise-free actions that reach the goal region ([`CostField`],
+//! `u16` per state, [`UNREACHABLE`] where there is none). Forward edges are robust (see
 //! [`crate::lattice`]): their cost is 1 + the largest cost among the cells the
 //! move can land in from anywhere in the start cell.
 //!

@@ -228,3 +228,25 @@ fn episodes_refuse_other_worlds() {
     assert!(run_episode(house_world(0.9), &ep, |_, _| Action::Stay).is_err());
     assert!(Sampler::new(house_world(0.5), &other, EpisodeConfig::base(Task::Home)).is_err());
 }
+
+#[test]
+fn long_references_for_the_length_sweep() {
+    // 2x and 3x references need long walks: a 16 x 12 m room split by
+    // three walls into a serpentine corridor (about 55 m end to end).
+    let walls = [
+        [0.0, 2.9, 13.5, 3.1],
+        [2.5, 5.9, 16.0, 6.1],
+        [0.0, 8.9, 13.5, 9.1],
+    ];
+    let world = room(16.0, 12.0, &walls);
+    for j in [60, 90] {
+        let cfg = EpisodeConfig::base(Task::Follow).with_length(j);
+        let mut s = Sampler::new(&world, &world, cfg).unwrap();
+        let (ep, _) = s.sample(1).unwrap();
+        assert_eq!(ep.reference.actions.len(), j as usize);
+        assert_eq!(ep.reference.poses.len(), j as usize + 1);
+        assert_eq!(ep.t, default_steps(j));
+        let f = world.cost_field((ep.goal.x, ep.goal.y)).unwrap();
+        assert!(world.expert(&f).unwrap().value(&ep.start).is_some());
+    }
+}
