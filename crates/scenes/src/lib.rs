@@ -4,6 +4,8 @@
 
 pub mod format;
 pub mod mesh;
+pub mod render;
 
 pub use format::{SceneMeta, Split};
 pub use mesh::{Aabb, Material, ObjectMask, Scene, SceneObject, Texture, Triangle};
+pub use render::{Camera, Frame, RenderBenchResult, Renderer, bench_render};
