@@ -106,13 +106,12 @@ pub fn apply_shade(albedo: u8, factor: u32) -> u8 {
     ((u32::from(albedo) * factor + 128) >> 8).min(255) as u8
 }
 
+/// Shade a packed `0x00BBGGRR` colour: `(c * s + 128) >> 8` per channel.
 #[inline(always)]
-fn shade_packed(c: u32, s: u32) -> [u8; 3] {
-    [
-        (((c & 0xff) * s + 128) >> 8) as u8,
-        ((((c >> 8) & 0xff) * s + 128) >> 8) as u8,
-        ((((c >> 16) & 0xff) * s + 128) >> 8) as u8,
-    ]
+fn shade_packed(c: u32, s: u32) -> u32 {
+    let rb = (((c & 0x00ff_00ff) * s + 0x0080_0080) >> 8) & 0x00ff_00ff;
+    let g = (((c & 0x0000_ff00) * s + 0x0000_8000) >> 8) & 0x0000_ff00;
+    rb | g
 }
 
 /// Intrinsics and mounting of the robot's camera.
@@ -180,15 +179,17 @@ impl Camera {
 }
 
 /// What the resolve pass needs of a triangle that reached the visibility
-/// buffer: screen-space plane coefficients `(a, b, c)` (value at pixel
-/// `(i, j)` is `a i + b j + c`) of `s/z` and `t/z` (texel coordinates of
-/// level 0) and the x and y slopes of `1/z`.
+/// buffer. Screen-space planes `[a, b, c]` take the value `a i + b j + c` at
+/// pixel `(i, j)`: `s/z` and `t/z` (texel coordinates of level 0). The
+/// screen derivatives of `s` are `ds/dx = z^2 (kx y + mx)` and `ds/dy =
+/// z^2 (my - kx x)` (index 0; index 1 for `t`).
 #[derive(Clone, Copy, Debug, Default)]
 struct VisTri {
-    az: f32,
-    bz: f32,
     s: [f32; 3],
     t: [f32; 3],
+    kx: [f32; 2],
+    mx: [f32; 2],
+    my: [f32; 2],
     /// Index into the renderer's mip chains, or [`NO_TEX`].
     tex: u32,
     /// Packed shaded colour (untextured) or shade factor (textured).
@@ -210,6 +211,7 @@ pub struct Frame {
     pub depth: Vec<f32>,
     inv_z: Vec<f32>,
     ids: Vec<u32>,
+    tiles: Vec<f32>,
     tris: Vec<VisTri>,
 }
 
@@ -233,6 +235,7 @@ impl Frame {
             depth: vec![0.0; n],
             inv_z: vec![0.0; n],
             ids: vec![NO_TRI; n],
+            tiles: vec![0.0; (width as usize).div_ceil(TILE) * (height as usize).div_ceil(TILE)],
             tris: Vec::new(),
         }
     }
@@ -386,8 +389,7 @@ impl Renderer {
             let sf = shade_factor(n);
             let sb = shade_factor(scale(n, -1.0));
             let (front, back) = if tex == NO_TEX {
-                let p = |s| pack(shade_packed(rgb, s));
-                (p(sf), p(sb))
+                (shade_packed(rgb, sf), shade_packed(rgb, sb))
             } else {
                 (sf, sb)
             };
@@ -420,7 +422,13 @@ impl Renderer {
                         (d1 * a[1] + d2 * b[1]) / nn2,
                         (d1 * a[2] + d2 * b[2]) / nn2,
                     ];
-                    let c0 = st[0][k] - dot64(g, v[0]);
+                    let mut c0 = st[0][k] - dot64(g, v[0]);
+                    // Shift by whole periods so that the coordinates are
+                    // at least one period above 0 over the triangle (the
+                    // sampler's floor then sees small positive values).
+                    let period = if k == 0 { f64::from(w) } else { f64::from(h) };
+                    let lo = st.iter().map(|p| p[k]).fold(f64::INFINITY, f64::min);
+                    c0 -= period * ((lo / period).floor() - 1.0);
                     (g.map(|x| x as f32), c0 as f32)
                 };
                 (gs, cs) = grad(0);
@@ -473,6 +481,7 @@ impl Renderer {
         let view = View::new(pose, camera);
         frame.inv_z.fill(view.inv_far);
         frame.ids.fill(NO_TRI);
+        frame.tiles.fill(view.inv_far);
         frame.tris.clear();
         if !self.nodes.is_empty() && !self.geom.is_empty() && view.width > 0 && view.height > 0 {
             self.raster_pass(&view, frame);
@@ -487,6 +496,7 @@ impl Renderer {
         let mut target = Target {
             inv_z: &mut frame.inv_z,
             ids: &mut frame.ids,
+            tiles: &mut frame.tiles,
             tris: &mut frame.tris,
         };
         while sp > 0 {
@@ -522,6 +532,9 @@ impl Renderer {
                 if outside {
                     continue;
                 }
+            }
+            if target.box_occluded(view, node) {
+                continue;
             }
             if node.count > 0 {
                 let start = node.start as usize;
@@ -598,8 +611,6 @@ impl Renderer {
         }
         let a = &self.attrs[ti];
         let mut rec = VisTri {
-            az: zp[0],
-            bz: zp[1],
             tex: a.tex,
             color: if front { a.front } else { a.back },
             ..VisTri::default()
@@ -610,8 +621,16 @@ impl Renderer {
             let kt = dot(a.gt, view.eye) + a.ct;
             let rs = view.rot(a.gs);
             let rt = view.rot(a.gt);
-            rec.s = view.pixel_plane([rs[0] + ks * zv[0], rs[1] + ks * zv[1], rs[2] + ks * zv[2]]);
-            rec.t = view.pixel_plane([rt[0] + kt * zv[0], rt[1] + kt * zv[1], rt[2] + kt * zv[2]]);
+            let sp = view.pixel_plane([rs[0] + ks * zv[0], rs[1] + ks * zv[1], rs[2] + ks * zv[2]]);
+            let tp = view.pixel_plane([rt[0] + kt * zv[0], rt[1] + kt * zv[1], rt[2] + kt * zv[2]]);
+            // d(s)/dx = (As iz - Az sz) / iz^2 with iz = 1/z, sz = s/z: the
+            // numerator is linear in y alone; d(s)/dy's in x alone.
+            let [za, zb, zc] = zp;
+            rec.kx = [sp[0] * zb - za * sp[1], tp[0] * zb - za * tp[1]];
+            rec.mx = [sp[0] * zc - za * sp[2], tp[0] * zc - za * tp[2]];
+            rec.my = [sp[1] * zc - zb * sp[2], tp[1] * zc - zb * tp[2]];
+            rec.s = sp;
+            rec.t = tp;
         }
         target.tris.push(rec);
     }
@@ -628,45 +647,73 @@ impl Renderer {
             .zip(frame.depth.chunks_exact_mut(w))
             .zip(frame.ids.chunks_exact(w).zip(frame.inv_z.chunks_exact(w)));
         for (j, ((rgb, depth), (ids, inv_z))) in rows.enumerate() {
-            let y = j as f32;
-            let mut x = 0.0f32;
-            for (((px, d), &id), &iz) in rgb
-                .chunks_exact_mut(3)
-                .zip(depth.iter_mut())
-                .zip(ids.iter())
-                .zip(inv_z.iter())
-            {
-                let (c, z) = match tris.get(id as usize) {
-                    None => ([0; 3], 0.0),
-                    Some(t) => {
-                        let z = 1.0 / iz;
-                        let c = if t.tex == NO_TEX {
-                            let c = t.color;
-                            [c as u8, (c >> 8) as u8, (c >> 16) as u8]
-                        } else {
-                            let sz = t.s[0] * x + t.s[1] * y + t.s[2];
-                            let tz = t.t[0] * x + t.t[1] * y + t.t[2];
-                            let s = sz * z;
-                            let tt = tz * z;
-                            // Screen derivatives of the texel coordinates.
-                            let dsdx = z * (t.s[0] - s * t.az);
-                            let dtdx = z * (t.t[0] - tt * t.az);
-                            let dsdy = z * (t.s[1] - s * t.bz);
-                            let dtdy = z * (t.t[1] - tt * t.bz);
-                            let rx = dsdx * dsdx + dtdx * dtdx;
-                            let ry = dsdy * dsdy + dtdy * dtdy;
-                            let r2 = 2.0 * rx.max(ry);
-                            let e = (((r2.to_bits() >> 23) & 0xff) as i32 - 127).max(0) >> 1;
-                            let texel = self.textures[t.tex as usize].sample(s, tt, e as usize);
-                            shade_packed(texel, t.color)
-                        };
-                        (c, z)
+            let y = j as u32 as f32;
+            let mut i = 0;
+            // Runs of pixels of one triangle.
+            while i < w {
+                let id = ids[i];
+                let mut e = i + 1;
+                while e < w && ids[e] == id {
+                    e += 1;
+                }
+                let px = &mut rgb[3 * i..3 * e];
+                let d = &mut depth[i..e];
+                let iz = &inv_z[i..e];
+                match tris.get(id as usize) {
+                    None => {
+                        px.fill(0);
+                        d.fill(0.0);
                     }
-                };
-                px.copy_from_slice(&c);
-                *d = z;
-                x += 1.0;
+                    Some(t) if t.tex == NO_TEX => {
+                        let c = t.color.to_le_bytes();
+                        for ((p, d), &iz) in px.chunks_exact_mut(3).zip(d.iter_mut()).zip(iz) {
+                            p.copy_from_slice(&c[..3]);
+                            *d = 1.0 / iz;
+                        }
+                    }
+                    Some(t) => self.resolve_textured(t, i, y, px, d, iz),
+                }
+                i = e;
             }
+        }
+    }
+
+    /// Shade a run of pixels of one textured triangle, starting at column
+    /// `i0` of row `y`.
+    #[inline(always)]
+    fn resolve_textured(
+        &self,
+        t: &VisTri,
+        i0: usize,
+        y: f32,
+        px: &mut [u8],
+        depth: &mut [f32],
+        inv_z: &[f32],
+    ) {
+        let Some(tex) = self.textures.get(t.tex as usize) else {
+            return;
+        };
+        let srow = t.s[1] * y + t.s[2];
+        let trow = t.t[1] * y + t.t[2];
+        let lsx = t.kx[0] * y + t.mx[0];
+        let ltx = t.kx[1] * y + t.mx[1];
+        let rx = lsx * lsx + ltx * ltx;
+        let mut x = i0 as u32 as f32;
+        for ((p, d), &iz) in px.chunks_exact_mut(3).zip(depth.iter_mut()).zip(inv_z) {
+            let z = 1.0 / iz;
+            *d = z;
+            let s = (t.s[0] * x + srow) * z;
+            let tt = (t.t[0] * x + trow) * z;
+            let lsy = t.my[0] - t.kx[0] * x;
+            let lty = t.my[1] - t.kx[1] * x;
+            let ry = lsy * lsy + lty * lty;
+            let z2 = z * z;
+            // 2 rho^2 and level floor(log2(2 rho^2) / 2) from its exponent.
+            let r2 = 2.0 * (z2 * z2) * if rx > ry { rx } else { ry };
+            let level = ((r2.to_bits() >> 23) & 0xff).saturating_sub(127) >> 1;
+            let c = shade_packed(tex.sample(s, tt, level as usize), t.color);
+            p.copy_from_slice(&c.to_le_bytes()[..3]);
+            x += 1.0;
         }
     }
 }
@@ -819,10 +866,16 @@ impl View {
     }
 }
 
+/// Side of the square tiles of the hierarchical depth test, in pixels.
+const TILE: usize = 8;
+
 /// The visibility buffer being written.
 struct Target<'a> {
     inv_z: &'a mut [f32],
     ids: &'a mut [u32],
+    /// Per tile of `TILE x TILE` pixels, the smallest (farthest) `1/z` of
+    /// its pixels.
+    tiles: &'a mut [f32],
     tris: &'a mut Vec<VisTri>,
 }
 
@@ -833,14 +886,122 @@ impl Target<'_> {
         let mut sink = Fill {
             inv_z: &mut *self.inv_z,
             ids: &mut *self.ids,
+            tiles: &*self.tiles,
             width: view.width,
+            tiles_x: view.width.div_ceil(TILE),
             zp,
             inv_near: view.inv_near,
             id,
             wrote: false,
+            area: [0; 4],
         };
         raster_triangle(p, view.width, view.height, &mut sink);
-        sink.wrote
+        let (wrote, [i0, i1, j0, j1]) = (sink.wrote, sink.area);
+        if wrote {
+            self.update_tiles(view, i0, i1, j0, j1);
+        }
+        wrote
+    }
+
+    /// Is the box certainly hidden: in front of the near plane, with its
+    /// nearest point behind everything already drawn over its screen
+    /// rectangle (one pixel of margin, and 0.1 % in `1/z`)?
+    #[inline(always)]
+    fn box_occluded(&self, view: &View, node: &bvh::Node) -> bool {
+        let c0 = view.cam(node.min);
+        let d = sub(node.max, node.min);
+        // Camera-space images of the box's edges along world x, y, z.
+        let ex = [
+            d[0] * view.right[0],
+            d[0] * view.up[0],
+            d[0] * view.forward[0],
+        ];
+        let ey = [
+            d[1] * view.right[1],
+            d[1] * view.up[1],
+            d[1] * view.forward[1],
+        ];
+        let ez = [
+            d[2] * view.right[2],
+            d[2] * view.up[2],
+            d[2] * view.forward[2],
+        ];
+        let lanes = |k: usize, base: f32| {
+            let lo = f32x4::from([base, base + ex[k], base + ey[k], base + ex[k] + ey[k]]);
+            (lo, lo + f32x4::from(ez[k]))
+        };
+        let (x0, x1) = lanes(0, c0[0]);
+        let (y0, y1) = lanes(1, c0[1]);
+        let (z0, z1) = lanes(2, c0[2]);
+        let zmin = z0.fast_min(z1).to_array();
+        let zmin = zmin[0].min(zmin[1]).min(zmin[2].min(zmin[3]));
+        if zmin.is_nan() || zmin <= view.near {
+            return false;
+        }
+        let f = f32x4::from(view.f);
+        let (q0, q1) = (f / z0, f / z1);
+        let (px0, px1) = (x0 * q0, x1 * q1);
+        let (py0, py1) = (y0 * q0, y1 * q1);
+        let pxmin = px0.fast_min(px1).to_array();
+        let pxmax = px0.fast_max(px1).to_array();
+        let pymin = py0.fast_min(py1).to_array();
+        let pymax = py0.fast_max(py1).to_array();
+        let min4 = |a: [f32; 4]| a[0].min(a[1]).min(a[2].min(a[3]));
+        let max4 = |a: [f32; 4]| a[0].max(a[1]).max(a[2].max(a[3]));
+        // Pixel rectangle (screen y grows downwards).
+        let lo_x = view.cx + min4(pxmin) - 1.0;
+        let hi_x = view.cx + max4(pxmax) + 1.0;
+        let lo_y = view.cy - max4(pymax) - 1.0;
+        let hi_y = view.cy - min4(pymin) + 1.0;
+        let (w, h) = (view.width as f32, view.height as f32);
+        if !(lo_x < w && hi_x >= 0.0 && lo_y < h && hi_y >= 0.0) {
+            return false;
+        }
+        let tile = |v: f32, n: usize| (v.max(0.0) as usize).min(n - 1) / TILE;
+        let (tx0, tx1) = (tile(lo_x, view.width), tile(hi_x, view.width));
+        let (ty0, ty1) = (tile(lo_y, view.height), tile(hi_y, view.height));
+        let near = 1.001 / zmin;
+        let tiles_x = view.width.div_ceil(TILE);
+        for ty in ty0..=ty1 {
+            for &t in &self.tiles[ty * tiles_x + tx0..=ty * tiles_x + tx1] {
+                if t < near {
+                    return false;
+                }
+            }
+        }
+        true
+    }
+
+    /// Recompute the tiles overlapping pixels `[i0, i1] x [j0, j1]`.
+    fn update_tiles(&mut self, view: &View, i0: usize, i1: usize, j0: usize, j1: usize) {
+        let (w, h) = (view.width, view.height);
+        let tiles_x = w.div_ceil(TILE);
+        for ty in j0 / TILE..=j1 / TILE {
+            for tx in i0 / TILE..=i1 / TILE {
+                let (x0, y0) = (tx * TILE, ty * TILE);
+                let (x1, y1) = ((x0 + TILE).min(w), (y0 + TILE).min(h));
+                let mut m = f32::INFINITY;
+                if x1 - x0 == TILE {
+                    let mut v = f32x4::from(f32::INFINITY);
+                    for y in y0..y1 {
+                        let row = &self.inv_z[y * w + x0..y * w + x0 + TILE];
+                        let (c, _) = row.as_chunks::<4>();
+                        for q in c {
+                            v = v.fast_min(f32x4::from(*q));
+                        }
+                    }
+                    let a = v.to_array();
+                    m = a[0].min(a[1]).min(a[2].min(a[3]));
+                } else {
+                    for y in y0..y1 {
+                        for &z in &self.inv_z[y * w + x0..y * w + x1] {
+                            m = m.min(z);
+                        }
+                    }
+                }
+                self.tiles[ty * tiles_x + tx] = m;
+            }
+        }
     }
 }
 
@@ -849,32 +1010,42 @@ impl Target<'_> {
 struct Fill<'a> {
     inv_z: &'a mut [f32],
     ids: &'a mut [u32],
+    tiles: &'a [f32],
     width: usize,
+    tiles_x: usize,
     zp: [f32; 3],
     inv_near: f32,
     id: u32,
     wrote: bool,
+    /// The pixel box given to `visible`.
+    area: [usize; 4],
 }
 
 impl Fill<'_> {
-    /// Depth test of the pixels of row `j` from column `i0` on that pass
-    /// the edge functions `w` (values at `i0`) with steps `a`, four at a
-    /// time. The pixels tested are `n` rounded up to a multiple of four,
-    /// moved left if needed to stay inside the row: the exact edge tests
-    /// reject the extra ones.
+    /// Depth test of rows `j0..=j1` from column `i0` on, for the pixels
+    /// that pass the edge functions `w` (values at `(i0, j0)`) with steps
+    /// `a` along x and `b` along y, four at a time. The pixels tested are
+    /// `n` rounded up to a multiple of four, moved left if needed to stay
+    /// inside the row: the exact edge tests reject the extra ones.
+    #[allow(clippy::too_many_arguments)]
     #[inline(always)]
-    fn kernel(&mut self, j: usize, i0: usize, n: usize, w: [i32; 3], a: [i32; 3]) {
+    fn kernel(
+        &mut self,
+        i0: usize,
+        n: usize,
+        j0: usize,
+        j1: usize,
+        w: [i32; 3],
+        a: [i32; 3],
+        b: [i32; 3],
+    ) {
         let n4 = (n + 3) & !3;
         if n4 > self.width {
-            self.narrow(j, i0, n, w, a);
+            self.narrow(i0, n, j0, j1, w, a, b);
             return;
         }
         let first = i0.min(self.width - n4);
         let back = (i0 - first) as i32;
-        let start = j * self.width + first;
-        let zs = &mut self.inv_z[start..start + n4];
-        let is = &mut self.ids[start..start + n4];
-        let zrow = f32x4::from(self.zp[1] * j as f32 + self.zp[2]);
         let za = f32x4::from(self.zp[0]);
         let inv_near = f32x4::from(self.inv_near);
         let id = u32x4::from(self.id);
@@ -882,32 +1053,44 @@ impl Fill<'_> {
             let w = w - back * a;
             i32x4::from([w, w + a, w + 2 * a, w + 3 * a])
         };
-        let (mut w0, mut w1, mut w2) = (lanes(w[0], a[0]), lanes(w[1], a[1]), lanes(w[2], a[2]));
+        let (mut r0, mut r1, mut r2) = (lanes(w[0], a[0]), lanes(w[1], a[1]), lanes(w[2], a[2]));
         let (s0, s1, s2) = (
             i32x4::from(4 * a[0]),
             i32x4::from(4 * a[1]),
             i32x4::from(4 * a[2]),
         );
-        let mut x = f32x4::from(first as f32) + f32x4::from([0.0, 1.0, 2.0, 3.0]);
+        let (b0, b1, b2) = (i32x4::from(b[0]), i32x4::from(b[1]), i32x4::from(b[2]));
+        let x_first = f32x4::from(first as u32 as f32) + f32x4::from([0.0, 1.0, 2.0, 3.0]);
         let four = f32x4::from(4.0);
         let minus_one = i32x4::from(-1);
         let mut any = i32x4::from(0);
-        let (zc, _) = zs.as_chunks_mut::<4>();
-        let (ic, _) = is.as_chunks_mut::<4>();
-        for (z4, i4) in zc.iter_mut().zip(ic.iter_mut()) {
-            let old = f32x4::from(*z4);
-            let v = (za * x + zrow).fast_min(inv_near);
-            let covered = (w0 | w1 | w2).cmp_gt(minus_one);
-            let pass = covered & bytemuck::cast::<f32x4, i32x4>(v.cmp_gt(old));
-            any |= pass;
-            let pf: f32x4 = bytemuck::cast(pass);
-            let pu: u32x4 = bytemuck::cast(pass);
-            *z4 = pf.blend(v, old).to_array();
-            *i4 = pu.blend(id, u32x4::from(*i4)).to_array();
-            w0 += s0;
-            w1 += s1;
-            w2 += s2;
-            x += four;
+        for j in j0..=j1 {
+            let start = j * self.width + first;
+            let zs = &mut self.inv_z[start..start + n4];
+            let is = &mut self.ids[start..start + n4];
+            let zrow = f32x4::from(self.zp[1] * j as u32 as f32 + self.zp[2]);
+            let (zc, _) = zs.as_chunks_mut::<4>();
+            let (ic, _) = is.as_chunks_mut::<4>();
+            let (mut w0, mut w1, mut w2) = (r0, r1, r2);
+            let mut x = x_first;
+            for (z4, i4) in zc.iter_mut().zip(ic.iter_mut()) {
+                let old = f32x4::from(*z4);
+                let v = (za * x + zrow).fast_min(inv_near);
+                let covered = (w0 | w1 | w2).cmp_gt(minus_one);
+                let pass = covered & bytemuck::cast::<f32x4, i32x4>(v.cmp_gt(old));
+                any |= pass;
+                let pf: f32x4 = bytemuck::cast(pass);
+                let pu: u32x4 = bytemuck::cast(pass);
+                *z4 = pf.blend(v, old).to_array();
+                *i4 = pu.blend(id, u32x4::from(*i4)).to_array();
+                w0 += s0;
+                w1 += s1;
+                w2 += s2;
+                x += four;
+            }
+            r0 += b0;
+            r1 += b1;
+            r2 += b2;
         }
         self.wrote |= any.any();
     }
@@ -915,36 +1098,81 @@ impl Fill<'_> {
     /// The same test one pixel at a time, for images narrower than the
     /// rounded-up row.
     #[cold]
-    fn narrow(&mut self, j: usize, i0: usize, n: usize, w: [i32; 3], a: [i32; 3]) {
-        let start = j * self.width + i0;
-        let [mut w0, mut w1, mut w2] = w;
-        for k in 0..n {
-            let v = (self.zp[0] * (i0 + k) as f32 + (self.zp[1] * j as f32 + self.zp[2]))
-                .min(self.inv_near);
-            let z = &mut self.inv_z[start + k];
-            if (w0 | w1 | w2) >= 0 && v > *z {
-                *z = v;
-                self.ids[start + k] = self.id;
-                self.wrote = true;
+    #[allow(clippy::too_many_arguments)]
+    fn narrow(
+        &mut self,
+        i0: usize,
+        n: usize,
+        j0: usize,
+        j1: usize,
+        mut w: [i32; 3],
+        a: [i32; 3],
+        b: [i32; 3],
+    ) {
+        for j in j0..=j1 {
+            let start = j * self.width + i0;
+            let zrow = self.zp[1] * j as u32 as f32 + self.zp[2];
+            let [mut w0, mut w1, mut w2] = w;
+            for k in 0..n {
+                let v = (self.zp[0] * (i0 + k) as u32 as f32 + zrow).min(self.inv_near);
+                let z = &mut self.inv_z[start + k];
+                if (w0 | w1 | w2) >= 0 && v > *z {
+                    *z = v;
+                    self.ids[start + k] = self.id;
+                    self.wrote = true;
+                }
+                w0 += a[0];
+                w1 += a[1];
+                w2 += a[2];
             }
-            w0 += a[0];
-            w1 += a[1];
-            w2 += a[2];
+            for e in 0..3 {
+                w[e] += b[e];
+            }
         }
     }
 }
 
 impl RowSink for Fill<'_> {
+    /// Hierarchical depth test: the nearest `1/z` of the triangle's plane
+    /// over the box (at a corner; the rounded evaluation is monotone) against
+    /// the farthest of each overlapped tile.
     #[inline(always)]
-    fn masked_row(&mut self, j: usize, i0: usize, n: usize, w: [i32; 3], a: [i32; 3]) {
-        self.kernel(j, i0, n, w, a);
+    fn visible(&mut self, i0: usize, i1: usize, j0: usize, j1: usize) -> bool {
+        self.area = [i0, i1, j0, j1];
+        let [za, zb, zc] = self.zp;
+        let x = if za > 0.0 { i1 } else { i0 } as u32 as f32;
+        let y = if zb > 0.0 { j1 } else { j0 } as u32 as f32;
+        let near = za * x + (zb * y + zc);
+        for ty in j0 / TILE..=j1 / TILE {
+            let row = &self.tiles[ty * self.tiles_x..(ty + 1) * self.tiles_x];
+            for &t in &row[i0 / TILE..=i1 / TILE] {
+                if t < near {
+                    return true;
+                }
+            }
+        }
+        false
+    }
+
+    #[inline(always)]
+    fn masked_box(
+        &mut self,
+        i0: usize,
+        n: usize,
+        j0: usize,
+        j1: usize,
+        w: [i32; 3],
+        a: [i32; 3],
+        b: [i32; 3],
+    ) {
+        self.kernel(i0, n, j0, j1, w, a, b);
     }
 
     #[inline(always)]
     fn span(&mut self, j: usize, i0: usize, i1: usize) {
         // Two edges bounding the span exactly: k >= 0 and k <= n - 1.
         let n = i1 - i0;
-        self.kernel(j, i0, n, [0, n as i32 - 1, 0], [1, -1, 0]);
+        self.kernel(i0, n, j, j, [0, n as i32 - 1, 0], [1, -1, 0], [0; 3]);
     }
 }
 

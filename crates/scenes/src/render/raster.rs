@@ -124,12 +124,27 @@ pub(crate) fn snap(p: f32) -> i64 {
     i - i64::from((i as f32) > s)
 }
 
-/// Receives the rows of pixels a triangle may cover.
+/// Receives the pixels a triangle may cover.
 pub(crate) trait RowSink {
-    /// Pixels `i0..i0 + n` of row `j`; pixel `i0 + k` is covered iff
-    /// [`covers`]`(w, a, k)`, which is exact (and fits in `i32`) for any
-    /// `k` within 8 pixels of the row's range.
-    fn masked_row(&mut self, j: usize, i0: usize, n: usize, w: [i32; 3], a: [i32; 3]);
+    /// Called first with the triangle's pixel box (inclusive bounds, inside
+    /// the image); returning false skips the triangle.
+    fn visible(&mut self, _i0: usize, _i1: usize, _j0: usize, _j1: usize) -> bool {
+        true
+    }
+    /// Rows `j0..=j1`, pixels `i0..i0 + n` of each: pixel `i0 + k` of row
+    /// `j0 + r` is covered iff [`covers`]`(w + r b, a, k)`, which is exact
+    /// (and fits in `i32`) for any `k` within 8 pixels of the range.
+    #[allow(clippy::too_many_arguments)]
+    fn masked_box(
+        &mut self,
+        i0: usize,
+        n: usize,
+        j0: usize,
+        j1: usize,
+        w: [i32; 3],
+        a: [i32; 3],
+        b: [i32; 3],
+    );
     /// Pixels `i0..i1` of row `j`, all covered (never empty).
     fn span(&mut self, j: usize, i0: usize, i1: usize);
 }
@@ -174,7 +189,7 @@ pub(crate) fn raster_triangle(
     let i1 = ((max_x - HALF) >> SUB_BITS).min(width as i64 - 1);
     let j0 = ((min_y - HALF + SUB - 1) >> SUB_BITS).max(0);
     let j1 = ((max_y - HALF) >> SUB_BITS).min(height as i64 - 1);
-    if i0 > i1 || j0 > j1 {
+    if i0 > i1 || j0 > j1 || !sink.visible(i0 as usize, i1 as usize, j0 as usize, j1 as usize) {
         return;
     }
     let x0 = i0 * SUB + HALF;
@@ -194,13 +209,8 @@ pub(crate) fn raster_triangle(
     if max_x - min_x < SMALL_EXTENT && max_y - min_y < SMALL_EXTENT {
         let a = e.map(|e| e.0 as i32);
         let b = e.map(|e| e.1 as i32);
-        let mut w = e.map(|e| e.2 as i32);
-        for j in j0 as usize..=j1 as usize {
-            sink.masked_row(j, i0, n, w, a);
-            for k in 0..3 {
-                w[k] += b[k];
-            }
-        }
+        let w = e.map(|e| e.2 as i32);
+        sink.masked_box(i0, n, j0 as usize, j1 as usize, w, a, b);
     } else {
         let mut w = e.map(|e| e.2);
         let last = n as i64 - 1;
@@ -238,9 +248,23 @@ mod tests {
     }
 
     impl RowSink for Count {
-        fn masked_row(&mut self, j: usize, i0: usize, n: usize, w: [i32; 3], a: [i32; 3]) {
-            for k in 0..n {
-                self.count[j * self.w + i0 + k] += u32::from(covers(w, a, k as i32));
+        fn masked_box(
+            &mut self,
+            i0: usize,
+            n: usize,
+            j0: usize,
+            j1: usize,
+            mut w: [i32; 3],
+            a: [i32; 3],
+            b: [i32; 3],
+        ) {
+            for j in j0..=j1 {
+                for k in 0..n {
+                    self.count[j * self.w + i0 + k] += u32::from(covers(w, a, k as i32));
+                }
+                for e in 0..3 {
+                    w[e] += b[e];
+                }
             }
         }
         fn span(&mut self, j: usize, i0: usize, i1: usize) {

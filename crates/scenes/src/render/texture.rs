@@ -1,14 +1,18 @@
 //! Texture mip chains and point sampling with wrap-around.
 
+use wide::{CmpGt, f32x4, i32x4};
+
 use crate::mesh::Texture;
 
 /// One level of a mip chain.
 #[derive(Clone, Copy, Debug)]
 struct Level {
     /// Offset of the level's first texel in [`MipChain::texels`].
-    offset: usize,
+    offset: u32,
     width: u32,
     height: u32,
+    /// log2 of the width (power-of-two chains).
+    shift: u32,
     /// Texels of this level per texel of level 0 (non-power-of-two chains).
     scale_x: f32,
     scale_y: f32,
@@ -52,12 +56,19 @@ pub(crate) fn pack(rgb: [u8; 3]) -> u32 {
     u32::from(rgb[0]) | (u32::from(rgb[1]) << 8) | (u32::from(rgb[2]) << 16)
 }
 
-/// Largest integer not above `x` (saturating; `f32::floor` is a library call
-/// on baseline x86-64).
+/// Largest integers not above `a` and `b` (clamped to +-2^30 first, NaN
+/// to -2^30), with one vector conversion (`f32::floor` is a library call
+/// on baseline x86-64 and `as` casts saturate).
 #[inline(always)]
-pub(crate) fn floor_i32(x: f32) -> i32 {
-    let i = x as i32;
-    i - i32::from((i as f32) > x)
+pub(crate) fn floor2(a: f32, b: f32) -> [i32; 2] {
+    const LIM: f32 = 1_073_741_824.0;
+    let v = f32x4::from([a, b, 0.0, 0.0])
+        .fast_max(f32x4::from(-LIM))
+        .fast_min(f32x4::from(LIM));
+    let i = v.fast_trunc_int();
+    let adj: i32x4 = bytemuck::cast(i.round_float().cmp_gt(v));
+    let r = (i + adj).to_array();
+    [r[0], r[1]]
 }
 
 impl MipChain {
@@ -80,6 +91,7 @@ impl MipChain {
             offset: 0,
             width: w0,
             height: h0,
+            shift: w0.trailing_zeros(),
             scale_x: 1.0,
             scale_y: 1.0,
         }];
@@ -113,9 +125,10 @@ impl MipChain {
                 }
             }
             levels.push(Level {
-                offset: texels.len(),
+                offset: texels.len() as u32,
                 width: nw,
                 height: nh,
+                shift: nw.trailing_zeros(),
                 scale_x: nw as f32 / w0 as f32,
                 scale_y: nh as f32 / h0 as f32,
             });
@@ -144,19 +157,18 @@ impl MipChain {
     pub(crate) fn sample(&self, s: f32, t: f32, level: usize) -> u32 {
         let l = level.min(self.levels.len() - 1);
         let lv = self.levels[l];
-        let (x, y) = if self.pow2 {
-            (
-                ((floor_i32(s) >> l) as u32) & (lv.width - 1),
-                ((floor_i32(t) >> l) as u32) & (lv.height - 1),
-            )
+        let i = if self.pow2 {
+            let [x, y] = floor2(s, t);
+            let x = ((x >> l) as u32) & (lv.width - 1);
+            let y = ((y >> l) as u32) & (lv.height - 1);
+            lv.offset + (y << lv.shift) + x
         } else {
-            (
-                floor_i32(s * lv.scale_x).rem_euclid(lv.width as i32) as u32,
-                floor_i32(t * lv.scale_y).rem_euclid(lv.height as i32) as u32,
-            )
+            let [x, y] = floor2(s * lv.scale_x, t * lv.scale_y);
+            let x = x.rem_euclid(lv.width as i32) as u32;
+            let y = y.rem_euclid(lv.height as i32) as u32;
+            lv.offset + y * lv.width + x
         };
-        let i = lv.offset + (y as usize) * (lv.width as usize) + x as usize;
-        self.texels.get(i).copied().unwrap_or(0)
+        self.texels.get(i as usize).copied().unwrap_or(0)
     }
 }
 
@@ -218,8 +230,13 @@ mod tests {
 
     #[test]
     fn floor_matches_std() {
-        for x in [-2.5f32, -1.0, -0.25, 0.0, 0.3, 1.0, 7.99, -7.99] {
-            assert_eq!(floor_i32(x), x.floor() as i32, "{x}");
+        for x in [-2.5f32, -1.0, -0.25, 0.0, 0.3, 1.0, 7.99, -7.99, 1e6 + 0.5] {
+            assert_eq!(
+                floor2(x, -x),
+                [x.floor() as i32, (-x).floor() as i32],
+                "{x}"
+            );
         }
+        assert_eq!(floor2(f32::NAN, 3e12), [-(1 << 30), 1 << 30]);
     }
 }
