@@ -4,7 +4,7 @@
 use crate::mesh::Aabb;
 
 /// Most triangles in a leaf unless they cannot be separated.
-const MAX_LEAF: usize = 4;
+const MAX_LEAF: usize = 8;
 /// Depth limit (the traversal stack holds two entries per level).
 pub(crate) const MAX_DEPTH: usize = 40;
 const BINS: usize = 16;

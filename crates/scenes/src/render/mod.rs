@@ -70,10 +70,10 @@ use std::time::Instant;
 
 use rpf_core::Pose;
 use serde::{Deserialize, Serialize};
-use wide::{CmpGt, f32x4, i32x4, u32x4};
+use wide::{CmpGt, CmpLt, f32x4, i32x4, u16x8, u32x4};
 
 use crate::mesh::{Aabb, ObjectMask, Scene};
-use raster::{Plane, Poly, RowSink, V3, raster_triangle, snap};
+use raster::{MAX_POLY, Plane, Poly, RowSink, V3, raster_triangle};
 use texture::{MipChain, pack};
 
 /// Ambient term of the shading formula (module docs).
@@ -566,13 +566,10 @@ impl Renderer {
         if !front && (!self.double_sided || side >= 0.0 || side.is_nan()) {
             return;
         }
-        let c = [view.cam(g.v[0]), view.cam(g.v[1]), view.cam(g.v[2])];
-        let oc = [
-            view.outcode(&c[0]),
-            view.outcode(&c[1]),
-            view.outcode(&c[2]),
-        ];
-        if oc[0] & oc[1] & oc[2] & CULL_BITS != 0 {
+        // The three vertices in camera space, one per lane.
+        let (x, y, z) = view.cam3(&g.v);
+        let (cull, clip) = view.classify(x, y, z);
+        if cull {
             return;
         }
         // 1/z over the triangle's plane: N . d / (N . V0) for camera-space
@@ -581,28 +578,35 @@ impl Renderer {
         let zp = view.pixel_plane(zv);
         let id = target.tris.len() as u32;
         let mut wrote = false;
-        let any = oc[0] | oc[1] | oc[2];
-        if any & CLIP_BITS == 0 {
-            let p = c.map(|v| view.project(&v));
-            wrote |= target.fill(p, zp, id, view);
+        if clip == 0 {
+            let p = view.project4(x, y, z);
+            wrote |= target.fill([p[0], p[1], p[2]], zp, id, view);
         } else {
+            let (xa, ya, za) = (x.to_array(), y.to_array(), z.to_array());
+            let c = [0, 1, 2].map(|k| [xa[k], ya[k], za[k]]);
             let mut poly = Poly::triangle(c);
-            if any & OUT_NEAR != 0 {
+            if clip & OUT_NEAR != 0 {
                 poly.clip(Plane::Near(view.near));
             }
-            if any & GUARD_BITS != 0 {
+            if clip & OUT_GUARD != 0 {
                 poly.clip(Plane::Right(view.gx));
                 poly.clip(Plane::Left(view.gx));
                 poly.clip(Plane::Top(view.gy));
                 poly.clip(Plane::Bottom(view.gy));
             }
             if poly.n >= 3 {
-                let p0 = view.project(&poly.v[0]);
-                let mut prev = view.project(&poly.v[1]);
-                for v in &poly.v[2..poly.n] {
-                    let p = view.project(v);
-                    wrote |= target.fill([p0, prev, p], zp, id, view);
-                    prev = p;
+                // Projected with the same lane arithmetic as unclipped
+                // triangles, so shared vertices snap identically.
+                let mut p = [[0i64; 2]; MAX_POLY + 3];
+                for k in (0..poly.n).step_by(4) {
+                    let lane = |c: usize| {
+                        f32x4::from([0, 1, 2, 3].map(|q| poly.v[(k + q).min(poly.n - 1)][c]))
+                    };
+                    let q = view.project4(lane(0), lane(1), lane(2));
+                    p[k..k + 4].copy_from_slice(&q);
+                }
+                for k in 2..poly.n {
+                    wrote |= target.fill([p[0], p[k - 1], p[k]], zp, id, view);
                 }
             }
         }
@@ -656,43 +660,56 @@ impl Renderer {
                 while e < w && ids[e] == id {
                     e += 1;
                 }
-                let px = &mut rgb[3 * i..3 * e];
-                let d = &mut depth[i..e];
-                let iz = &inv_z[i..e];
                 match tris.get(id as usize) {
                     None => {
-                        px.fill(0);
-                        d.fill(0.0);
+                        rgb[3 * i..3 * e].fill(0);
+                        depth[i..e].fill(0.0);
                     }
                     Some(t) if t.tex == NO_TEX => {
                         let c = t.color.to_le_bytes();
-                        for ((p, d), &iz) in px.chunks_exact_mut(3).zip(d.iter_mut()).zip(iz) {
+                        let px = &mut rgb[3 * i..3 * e];
+                        for ((p, d), &iz) in px
+                            .chunks_exact_mut(3)
+                            .zip(depth[i..e].iter_mut())
+                            .zip(&inv_z[i..e])
+                        {
                             p.copy_from_slice(&c[..3]);
                             *d = 1.0 / iz;
                         }
                     }
-                    Some(t) => self.resolve_textured(t, i, y, px, d, iz),
+                    Some(t) => self.resolve_textured(t, i, e, y, rgb, depth, inv_z),
                 }
                 i = e;
             }
         }
     }
 
-    /// Shade a run of pixels of one textured triangle, starting at column
-    /// `i0` of row `y`.
+    /// Shade pixels `i0..i1` of row `y` (given whole), one textured
+    /// triangle's run.
+    #[allow(clippy::too_many_arguments)]
     #[inline(always)]
     fn resolve_textured(
         &self,
         t: &VisTri,
         i0: usize,
+        i1: usize,
         y: f32,
-        px: &mut [u8],
+        rgb: &mut [u8],
         depth: &mut [f32],
         inv_z: &[f32],
     ) {
         let Some(tex) = self.textures.get(t.tex as usize) else {
             return;
         };
+        if let Some(offsets) = tex.pow2_offsets()
+            && inv_z.len() >= 4
+        {
+            resolve_pow2(tex, offsets, t, i0, i1, y, rgb, depth, inv_z);
+            return;
+        }
+        let px = &mut rgb[3 * i0..3 * i1];
+        let depth = &mut depth[i0..i1];
+        let inv_z = &inv_z[i0..i1];
         let srow = t.s[1] * y + t.s[2];
         let trow = t.t[1] * y + t.t[2];
         let lsx = t.kx[0] * y + t.mx[0];
@@ -718,6 +735,150 @@ impl Renderer {
     }
 }
 
+/// [`Renderer::resolve_textured`] for power-of-two textures (and rows of
+/// at least 4 pixels), four pixels at a time. Per lane it computes exactly
+/// what the scalar path computes: level `l` texel `(floor(s) >> l) & (w_l -
+/// 1)` is `floor(s 2^-l) & (w_l - 1)` (scaling by a power of two is exact),
+/// the in-level index `row w_l + col` is exact in `f32` below 2^24 texels,
+/// and shading is the same integer formula in 16-bit lanes. A run's last
+/// group of four is moved left to end with the run (recomputing identical
+/// values); runs shorter than four use a window of the row and store only
+/// their own pixels.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn resolve_pow2(
+    tex: &MipChain,
+    offsets: &[u32],
+    t: &VisTri,
+    i0: usize,
+    i1: usize,
+    y: f32,
+    rgb: &mut [u8],
+    depth: &mut [f32],
+    inv_z: &[f32],
+) {
+    let lsx = t.kx[0] * y + t.mx[0];
+    let ltx = t.kx[1] * y + t.mx[1];
+    let q = Pow2Quad {
+        tex,
+        offsets,
+        last: i32x4::from(offsets.len() as i32 - 1),
+        w0: f32x4::from(tex.size[0]),
+        h0: f32x4::from(tex.size[1]),
+        sa: f32x4::from(t.s[0]),
+        ta: f32x4::from(t.t[0]),
+        srow: f32x4::from(t.s[1] * y + t.s[2]),
+        trow: f32x4::from(t.t[1] * y + t.t[2]),
+        rx: f32x4::from(lsx * lsx + ltx * ltx),
+        kx0: f32x4::from(t.kx[0]),
+        kx1: f32x4::from(t.kx[1]),
+        my0: f32x4::from(t.my[0]),
+        my1: f32x4::from(t.my[1]),
+        shade: u16x8::from(t.color as u16),
+    };
+    let lanes = f32x4::from([0.0, 1.0, 2.0, 3.0]);
+    let group = |k: usize| {
+        let iz: &[f32; 4] = inv_z[k..k + 4].try_into().unwrap_or(&[1.0; 4]);
+        q.quad(f32x4::from(*iz), f32x4::from(k as u32 as f32) + lanes)
+    };
+    if i1 - i0 >= 4 {
+        let mut k = i0;
+        loop {
+            let (z, c) = group(k);
+            if let Ok(d) = <&mut [f32; 4]>::try_from(&mut depth[k..k + 4]) {
+                *d = z.to_array();
+            }
+            let c = c.to_array();
+            let p = &mut rgb[3 * k..3 * k + 12];
+            // Overlapping 4-byte stores; each pixel's fourth byte is
+            // overwritten by the next pixel.
+            p[0..4].copy_from_slice(&c[0].to_le_bytes());
+            p[3..7].copy_from_slice(&c[1].to_le_bytes());
+            p[6..10].copy_from_slice(&c[2].to_le_bytes());
+            p[9..12].copy_from_slice(&c[3].to_le_bytes()[..3]);
+            if k + 4 == i1 {
+                break;
+            }
+            k = (k + 4).min(i1 - 4);
+        }
+    } else {
+        let k = i0.min(inv_z.len() - 4);
+        let (z, c) = group(k);
+        let (z, c) = (z.to_array(), c.to_array());
+        for i in i0..i1 {
+            depth[i] = z[i - k];
+            rgb[3 * i..3 * i + 3].copy_from_slice(&c[i - k].to_le_bytes()[..3]);
+        }
+    }
+}
+
+/// Per-run constants of [`resolve_pow2`].
+struct Pow2Quad<'a> {
+    tex: &'a MipChain,
+    offsets: &'a [u32],
+    last: i32x4,
+    w0: f32x4,
+    h0: f32x4,
+    sa: f32x4,
+    ta: f32x4,
+    srow: f32x4,
+    trow: f32x4,
+    rx: f32x4,
+    kx0: f32x4,
+    kx1: f32x4,
+    my0: f32x4,
+    my1: f32x4,
+    shade: u16x8,
+}
+
+impl Pow2Quad<'_> {
+    /// Depth and shaded colour of four pixels at columns `x` with stored
+    /// `1/z` values `iz`.
+    #[inline(always)]
+    fn quad(&self, iz: f32x4, x: f32x4) -> (f32x4, u32x4) {
+        let one = f32x4::from(1.0);
+        let lim = f32x4::from(1_073_741_824.0);
+        let floor = |v: f32x4| {
+            let v = v.fast_max(-lim).fast_min(lim);
+            let i = v.fast_trunc_int();
+            i + bytemuck::cast::<f32x4, i32x4>(i.round_float().cmp_gt(v))
+        };
+        let z = one / iz;
+        let s = (self.sa * x + self.srow) * z;
+        let t = (self.ta * x + self.trow) * z;
+        let lsy = self.my0 - self.kx0 * x;
+        let lty = self.my1 - self.kx1 * x;
+        let ry = lsy * lsy + lty * lty;
+        let z2 = z * z;
+        let r2 = f32x4::from(2.0) * (z2 * z2) * self.rx.fast_max(ry);
+        let bits: i32x4 = bytemuck::cast(r2);
+        let e: i32x4 = (bits >> 23_i32) & i32x4::from(0xff);
+        let e: i32x4 = (e - i32x4::from(127)).max(i32x4::from(0));
+        let level: i32x4 = (e >> 1_i32).min(self.last);
+        // 2^-level, and the level's size (at least 1).
+        let scale: f32x4 = bytemuck::cast((i32x4::from(127) - level) << 23_i32);
+        let wl = (self.w0 * scale).fast_max(one);
+        let hl = (self.h0 * scale).fast_max(one);
+        let col = floor(s * scale) & (wl.fast_trunc_int() - i32x4::from(1));
+        let row = floor(t * scale) & (hl.fast_trunc_int() - i32x4::from(1));
+        let within = (row.round_float() * wl + col.round_float()).fast_trunc_int();
+        let (l, k) = (level.to_array(), within.to_array());
+        let mut c = [0u32; 4];
+        for q in 0..4 {
+            let off = self.offsets.get(l[q] as usize).copied().unwrap_or(0);
+            c[q] = self.tex.texel(off.wrapping_add(k[q] as u32) as usize);
+        }
+        // (c * s + 128) >> 8 per channel, in 16-bit lanes.
+        let c = u32x4::from(c);
+        let half = u16x8::from(0x80);
+        let rb: u16x8 = bytemuck::cast(c & u32x4::from(0x00ff_00ff));
+        let g: u16x8 = bytemuck::cast((c >> 8_u32) & u32x4::from(0xff));
+        let rb: u32x4 = bytemuck::cast((rb * self.shade + half) >> 8_u16);
+        let g: u32x4 = bytemuck::cast((g * self.shade + half) >> 8_u16);
+        (z, rb | (g << 8_u32))
+    }
+}
+
 fn cross64(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
     [
         a[1] * b[2] - a[2] * b[1],
@@ -730,18 +891,10 @@ fn dot64(a: [f64; 3], b: [f64; 3]) -> f64 {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 }
 
-// Outcode bits of camera-space vertices.
+/// Some vertex lies behind the near plane.
 const OUT_NEAR: u8 = 1;
-const OUT_FAR: u8 = 2;
-const OUT_LEFT: u8 = 4;
-const OUT_RIGHT: u8 = 8;
-const OUT_BOTTOM: u8 = 16;
-const OUT_TOP: u8 = 32;
-/// Outside the guard band (any side).
-const OUT_GUARD: u8 = 64;
-const CULL_BITS: u8 = OUT_NEAR | OUT_FAR | OUT_LEFT | OUT_RIGHT | OUT_BOTTOM | OUT_TOP;
-const GUARD_BITS: u8 = OUT_GUARD;
-const CLIP_BITS: u8 = OUT_NEAR | OUT_GUARD;
+/// Some vertex lies outside the guard band.
+const OUT_GUARD: u8 = 2;
 
 /// Per-frame camera constants.
 struct View {
@@ -832,27 +985,58 @@ impl View {
         [dot(v, self.right), dot(v, self.up), dot(v, self.forward)]
     }
 
+    /// The three vertices of a triangle in camera space, one per lane (the
+    /// fourth repeats the third), with the same arithmetic as [`View::cam`].
     #[inline(always)]
-    fn outcode(&self, c: &V3) -> u8 {
-        let [x, y, z] = *c;
-        let mut o = 0;
-        o |= u8::from(z < self.near) * OUT_NEAR;
-        o |= u8::from(z > self.far) * OUT_FAR;
-        o |= u8::from(x < -self.kx * z) * OUT_LEFT;
-        o |= u8::from(x > self.kx * z) * OUT_RIGHT;
-        o |= u8::from(y < -self.ky * z) * OUT_BOTTOM;
-        o |= u8::from(y > self.ky * z) * OUT_TOP;
-        let g = x.abs() > self.gx * z || y.abs() > self.gy * z;
-        o |= u8::from(g) * OUT_GUARD;
-        o
+    fn cam3(&self, v: &[[f32; 3]; 3]) -> (f32x4, f32x4, f32x4) {
+        let lane =
+            |c: usize| f32x4::from([v[0][c], v[1][c], v[2][c], v[2][c]]) - f32x4::from(self.eye[c]);
+        let (dx, dy, dz) = (lane(0), lane(1), lane(2));
+        let axis =
+            |a: [f32; 3]| dx * f32x4::from(a[0]) + dy * f32x4::from(a[1]) + dz * f32x4::from(a[2]);
+        (axis(self.right), axis(self.up), axis(self.forward))
     }
 
-    /// Camera point (in front of the near plane, inside the guard band) to
-    /// snapped pixel coordinates.
+    /// For three camera-space vertices (lanes 0 to 2): is the triangle
+    /// outside one frustum plane, and which clip bits ([`OUT_NEAR`],
+    /// [`OUT_GUARD`]) does any vertex have.
     #[inline(always)]
-    fn project(&self, c: &V3) -> [i64; 2] {
-        let iz = self.f / c[2];
-        [snap(self.cx + c[0] * iz), snap(self.cy - c[1] * iz)]
+    fn classify(&self, x: f32x4, y: f32x4, z: f32x4) -> (bool, u8) {
+        let (kx, ky) = (f32x4::from(self.kx), f32x4::from(self.ky));
+        let (gx, gy) = (f32x4::from(self.gx), f32x4::from(self.gy));
+        let m = |v: f32x4| v.move_mask() & 7;
+        let near = m(z.cmp_lt(f32x4::from(self.near)));
+        let planes = [
+            near,
+            m(z.cmp_gt(f32x4::from(self.far))),
+            m(x.cmp_lt(-kx * z)),
+            m(x.cmp_gt(kx * z)),
+            m(y.cmp_lt(-ky * z)),
+            m(y.cmp_gt(ky * z)),
+        ];
+        let cull = planes.contains(&7);
+        let guard = m(x.abs().cmp_gt(gx * z) | y.abs().cmp_gt(gy * z));
+        let clip = if near != 0 { OUT_NEAR } else { 0 } | if guard != 0 { OUT_GUARD } else { 0 };
+        (cull, clip)
+    }
+
+    /// Four camera points (in front of the near plane, inside the guard
+    /// band) to snapped pixel coordinates: `(w/2 + f x/z, h/2 - f y/z)` to
+    /// the nearest 1/256 pixel.
+    #[inline(always)]
+    fn project4(&self, x: f32x4, y: f32x4, z: f32x4) -> [[i64; 2]; 4] {
+        let iz = f32x4::from(self.f) / z;
+        let sub = f32x4::from(256.0);
+        let half = f32x4::from(0.5);
+        let lim = f32x4::from(1_073_741_824.0);
+        let snap = |p: f32x4| {
+            let v = (p * sub + half).fast_max(-lim).fast_min(lim);
+            let i = v.fast_trunc_int();
+            (i + bytemuck::cast::<f32x4, i32x4>(i.round_float().cmp_gt(v))).to_array()
+        };
+        let px = snap(f32x4::from(self.cx) + x * iz);
+        let py = snap(f32x4::from(self.cy) - y * iz);
+        [0, 1, 2, 3].map(|k| [i64::from(px[k]), i64::from(py[k])])
     }
 
     /// Screen plane `(a, b, c)` of a function `w . (x, y, 1)` of the camera
@@ -1025,8 +1209,8 @@ impl Fill<'_> {
     /// Depth test of rows `j0..=j1` from column `i0` on, for the pixels
     /// that pass the edge functions `w` (values at `(i0, j0)`) with steps
     /// `a` along x and `b` along y, four at a time. The pixels tested are
-    /// `n` rounded up to a multiple of four, moved left if needed to stay
-    /// inside the row: the exact edge tests reject the extra ones.
+    /// the `n` requested widened by at most 3 on either side, inside the
+    /// row: the exact edge tests reject the extra ones.
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
     fn kernel(
@@ -1039,12 +1223,19 @@ impl Fill<'_> {
         a: [i32; 3],
         b: [i32; 3],
     ) {
-        let n4 = (n + 3) & !3;
-        if n4 > self.width {
-            self.narrow(i0, n, j0, j1, w, a, b);
-            return;
-        }
-        let first = i0.min(self.width - n4);
+        // Groups of four aligned to columns 4k when the row allows, so
+        // that later reads of whole tiles match these stores.
+        let (lo, hi) = (i0 & !3, (i0 + n + 3) & !3);
+        let (first, n4) = if hi <= self.width {
+            (lo, hi - lo)
+        } else {
+            let n4 = (n + 3) & !3;
+            if n4 > self.width {
+                self.narrow(i0, n, j0, j1, w, a, b);
+                return;
+            }
+            (i0.min(self.width - n4), n4)
+        };
         let back = (i0 - first) as i32;
         let za = f32x4::from(self.zp[0]);
         let inv_near = f32x4::from(self.inv_near);

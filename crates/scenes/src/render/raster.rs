@@ -116,8 +116,9 @@ impl Poly {
     }
 }
 
-/// Snap a pixel coordinate to the fixed-point grid (round to nearest).
-#[inline(always)]
+/// Snap a pixel coordinate to the fixed-point grid (round to nearest), as
+/// the renderer's vertex stage does four at a time.
+#[cfg(test)]
 pub(crate) fn snap(p: f32) -> i64 {
     let s = p * SUB as f32 + 0.5;
     let i = s as i64;

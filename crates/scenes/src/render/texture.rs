@@ -25,6 +25,8 @@ struct Level {
 pub(crate) struct MipChain {
     texels: Vec<u32>,
     levels: Vec<Level>,
+    /// `levels[l].offset` for every level.
+    offsets: Vec<u32>,
     /// Both dimensions of level 0 are powers of two: wrap by masking.
     pow2: bool,
     /// Level 0 size as floats (texture coordinates are scaled by it).
@@ -142,9 +144,11 @@ impl MipChain {
             prev_linear = next;
             (w, h) = (nw, nh);
         }
+        let offsets = levels.iter().map(|l| l.offset).collect();
         Some(MipChain {
             texels,
             levels,
+            offsets,
             pow2: w0.is_power_of_two() && h0.is_power_of_two(),
             size: [w0 as f32, h0 as f32],
         })
@@ -153,6 +157,19 @@ impl MipChain {
     /// The texel at level-0 texel coordinates `(s, t)` (column, row from the
     /// top; any real value, wrapped around) of level `level` (clamped to the
     /// chain).
+    /// For power-of-two chains of at most 2^24 texels per level: the level
+    /// offsets into [`MipChain::texel`] indices, for the vector sampler.
+    pub(crate) fn pow2_offsets(&self) -> Option<&[u32]> {
+        let ok = self.pow2 && self.size[0] * self.size[1] <= 16_777_216.0;
+        ok.then_some(&self.offsets[..])
+    }
+
+    /// Texel `i` of the concatenated levels (0 when out of range).
+    #[inline(always)]
+    pub(crate) fn texel(&self, i: usize) -> u32 {
+        self.texels.get(i).copied().unwrap_or(0)
+    }
+
     #[inline(always)]
     pub(crate) fn sample(&self, s: f32, t: f32, level: usize) -> u32 {
         let l = level.min(self.levels.len() - 1);
