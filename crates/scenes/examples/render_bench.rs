@@ -38,6 +38,12 @@ fn main() {
         }
         return;
     }
+    // Best of many short windows: on a shared machine, the least disturbed
+    // window approximates an idle core.
+    let best = (0..20)
+        .map(|_| bench_render(&renderer, &poses, &camera, 0.1).frames_per_second)
+        .fold(0.0f64, f64::max);
+    eprintln!("best of 20 windows of 0.1 s: {best:.0} frames/s");
     let cpu0 = thread_cpu_seconds();
     let r = bench_render(&renderer, &poses, &camera, seconds);
     let cpu = thread_cpu_seconds().zip(cpu0).map(|(b, a)| b - a);

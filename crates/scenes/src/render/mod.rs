@@ -490,9 +490,8 @@ impl Renderer {
     }
 
     fn raster_pass(&self, view: &View, frame: &mut Frame) {
-        let mut stack = [(0u32, 0u8); 2 * bvh::MAX_DEPTH + 4];
+        let mut stack = [0u32; 2 * bvh::MAX_DEPTH + 4];
         let mut sp = 1;
-        stack[0] = (0, (1 << 6) - 1);
         let mut target = Target {
             inv_z: &mut frame.inv_z,
             ids: &mut frame.ids,
@@ -501,37 +500,9 @@ impl Renderer {
         };
         while sp > 0 {
             sp -= 1;
-            let (ni, mut mask) = stack[sp];
-            let node = &self.nodes[ni as usize];
-            if mask != 0 {
-                let mut outside = false;
-                for (k, p) in view.planes.iter().enumerate() {
-                    if mask & (1 << k) == 0 {
-                        continue;
-                    }
-                    // Corner farthest along the plane normal, and nearest.
-                    let mut far = p[3];
-                    let mut near = p[3];
-                    for a in 0..3 {
-                        let (hi, lo) = if p[a] >= 0.0 {
-                            (node.max[a], node.min[a])
-                        } else {
-                            (node.min[a], node.max[a])
-                        };
-                        far += p[a] * hi;
-                        near += p[a] * lo;
-                    }
-                    if far < 0.0 {
-                        outside = true;
-                        break;
-                    }
-                    if near >= 0.0 {
-                        mask &= !(1 << k);
-                    }
-                }
-                if outside {
-                    continue;
-                }
+            let node = &self.nodes[stack[sp] as usize];
+            if view.box_outside(node) {
+                continue;
             }
             if target.box_occluded(view, node) {
                 continue;
@@ -550,8 +521,8 @@ impl Renderer {
                     (node.start + 1, node.start)
                 };
                 if sp + 2 <= stack.len() {
-                    stack[sp] = (second, mask);
-                    stack[sp + 1] = (first, mask);
+                    stack[sp] = second;
+                    stack[sp + 1] = first;
                     sp += 2;
                 }
             }
@@ -855,6 +826,20 @@ impl Pow2Quad<'_> {
         let e: i32x4 = (bits >> 23_i32) & i32x4::from(0xff);
         let e: i32x4 = (e - i32x4::from(127)).max(i32x4::from(0));
         let level: i32x4 = (e >> 1_i32).min(self.last);
+        let l = level.to_array();
+        let mut c = [0u32; 4];
+        if l[0] == l[1] && l[2] == l[3] && l[0] == l[2] {
+            // One level for the four pixels: (floor(s) >> l) & (w_l - 1).
+            let l = l[0] as usize & 31;
+            let [off, wm, hm, shift] = self.tex.table[l];
+            let col = (floor(s) >> l as i32) & i32x4::from(wm as i32);
+            let row = (floor(t) >> l as i32) & i32x4::from(hm as i32);
+            let idx = ((row << shift as i32) + col + i32x4::from(off as i32)).to_array();
+            for q in 0..4 {
+                c[q] = self.tex.texel(idx[q] as u32 as usize);
+            }
+            return (z, self.shade(c));
+        }
         // 2^-level, and the level's size (at least 1).
         let scale: f32x4 = bytemuck::cast((i32x4::from(127) - level) << 23_i32);
         let wl = (self.w0 * scale).fast_max(one);
@@ -862,20 +847,24 @@ impl Pow2Quad<'_> {
         let col = floor(s * scale) & (wl.fast_trunc_int() - i32x4::from(1));
         let row = floor(t * scale) & (hl.fast_trunc_int() - i32x4::from(1));
         let within = (row.round_float() * wl + col.round_float()).fast_trunc_int();
-        let (l, k) = (level.to_array(), within.to_array());
-        let mut c = [0u32; 4];
+        let k = within.to_array();
         for q in 0..4 {
             let off = self.offsets.get(l[q] as usize).copied().unwrap_or(0);
             c[q] = self.tex.texel(off.wrapping_add(k[q] as u32) as usize);
         }
-        // (c * s + 128) >> 8 per channel, in 16-bit lanes.
+        (z, self.shade(c))
+    }
+
+    /// `(c * s + 128) >> 8` per channel, in 16-bit lanes.
+    #[inline(always)]
+    fn shade(&self, c: [u32; 4]) -> u32x4 {
         let c = u32x4::from(c);
         let half = u16x8::from(0x80);
         let rb: u16x8 = bytemuck::cast(c & u32x4::from(0x00ff_00ff));
         let g: u16x8 = bytemuck::cast((c >> 8_u32) & u32x4::from(0xff));
         let rb: u32x4 = bytemuck::cast((rb * self.shade + half) >> 8_u16);
         let g: u32x4 = bytemuck::cast((g * self.shade + half) >> 8_u16);
-        (z, rb | (g << 8_u32))
+        rb | (g << 8_u32)
     }
 }
 
@@ -917,9 +906,10 @@ struct View {
     gy: f32,
     width: usize,
     height: usize,
-    /// World-space frustum planes `(n, d)`, inside when `n . p + d >= 0`:
-    /// near, far, left, right, bottom, top.
-    planes: [[f32; 4]; 6],
+    /// World-space frustum planes `n . p + d >= 0` (near, far, left,
+    /// right, bottom, top and two always true), as lanes of `[nx, ny, nz,
+    /// d]`.
+    planes: [[f32x4; 4]; 2],
 }
 
 impl View {
@@ -942,14 +932,19 @@ impl View {
                 a * forward[2] + b * u[2],
             ]
         };
-        let planes = [
+        let p = [
             plane(forward, -near),
             plane(scale(forward, -1.0), far),
             plane(comb(kx, 1.0, right), 0.0),
             plane(comb(kx, -1.0, right), 0.0),
             plane(comb(ky, 1.0, up), 0.0),
             plane(comb(ky, -1.0, up), 0.0),
+            [0.0, 0.0, 0.0, 1.0],
+            [0.0, 0.0, 0.0, 1.0],
         ];
+        let soa =
+            |b: usize| [0, 1, 2, 3].map(|c| f32x4::from([0, 1, 2, 3].map(|k| p[4 * b + k][c])));
+        let planes = [soa(0), soa(1)];
         View {
             eye,
             right,
@@ -970,6 +965,23 @@ impl View {
             height: camera.height as usize,
             planes,
         }
+    }
+
+    /// Is the box entirely outside one of the frustum planes? (Its corner
+    /// farthest along a plane's normal gives `d + sum max(n lo, n hi)`.)
+    #[inline(always)]
+    fn box_outside(&self, b: &bvh::Node) -> bool {
+        let mut out = 0;
+        for [nx, ny, nz, d] in self.planes {
+            let far =
+                |n: f32x4, lo: f32, hi: f32| (n * f32x4::from(lo)).fast_max(n * f32x4::from(hi));
+            let v = d
+                + far(nx, b.min[0], b.max[0])
+                + far(ny, b.min[1], b.max[1])
+                + far(nz, b.min[2], b.max[2]);
+            out |= v.cmp_lt(f32x4::from(0.0)).move_mask();
+        }
+        out != 0
     }
 
     /// World point to camera coordinates.

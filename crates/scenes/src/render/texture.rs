@@ -27,6 +27,9 @@ pub(crate) struct MipChain {
     levels: Vec<Level>,
     /// `levels[l].offset` for every level.
     offsets: Vec<u32>,
+    /// Per level (32 entries, the last level repeated): offset, width - 1,
+    /// height - 1 and log2 of the width.
+    pub(crate) table: [[u32; 4]; 32],
     /// Both dimensions of level 0 are powers of two: wrap by masking.
     pow2: bool,
     /// Level 0 size as floats (texture coordinates are scaled by it).
@@ -145,7 +148,13 @@ impl MipChain {
             (w, h) = (nw, nh);
         }
         let offsets = levels.iter().map(|l| l.offset).collect();
+        let mut table = [[0u32; 4]; 32];
+        for (k, e) in table.iter_mut().enumerate() {
+            let l = levels[k.min(levels.len() - 1)];
+            *e = [l.offset, l.width - 1, l.height - 1, l.shift];
+        }
         Some(MipChain {
+            table,
             texels,
             levels,
             offsets,
