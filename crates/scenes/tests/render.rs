@@ -331,8 +331,9 @@ fn fine_mesh_leaves_no_cracks() {
     }
 }
 
-/// Texel (column, row) of a 16 x 16 texture at texture coordinates (u, v)
-/// (OBJ convention, repeat), and the distance to the nearest texel edge.
+/// Texel (column, row) of a `size` x `size` texture at texture coordinates
+/// (u, v) (OBJ convention, repeat), and the distance to the nearest texel
+/// edge.
 fn texel_of(u: f64, v: f64, size: f64) -> (u32, u32, f64) {
     let s = u * size;
     let t = (1.0 - v) * size;
@@ -346,12 +347,18 @@ fn texel_of(u: f64, v: f64, size: f64) -> (u32, u32, f64) {
 
 #[test]
 fn floor_texture_is_perspective_correct() {
-    let size = 16u32;
+    // Power-of-two and other sizes take different sampling paths.
+    for (tw, th) in [(16u32, 16u32), (12, 10)] {
+        perspective_case(tw, th);
+    }
+}
+
+fn perspective_case(tw: u32, th: u32) {
     // Every texel has its own colour.
     let colour = |x: u32, y: u32| [(x * 16 + 5) as u8, (y * 16 + 5) as u8, ((x + y) * 7) as u8];
     let repeat = 2.0f32;
     let mut b = SceneBuilder::new("tex");
-    let t = b.texture(texture_from_fn("t.png", size, size, colour));
+    let t = b.texture(texture_from_fn("t.png", tw, th, colour));
     let m = b.textured_material("t", t);
     floor(&mut b, m, repeat);
     let scene = b.build(spawn());
@@ -377,12 +384,19 @@ fn floor_texture_is_perspective_correct() {
                 let dir = ray(&cam, &pose, i, j);
                 let x = pose.x + t * dir[0];
                 let y = pose.y + t * dir[1];
-                let (tx, ty, edge) = texel_of(x / f64::from(repeat), y / f64::from(repeat), 16.0);
+                let (u, v) = (x / f64::from(repeat), y / f64::from(repeat));
+                let (tx, _, ex) = texel_of(u, v, f64::from(tw));
+                let (_, ty, ey) = texel_of(u, v, f64::from(th));
+                let edge = ex.min(ey);
                 if edge < 0.02 {
                     continue;
                 }
                 let want = colour(tx, ty).map(|c| apply_shade(c, sf));
-                assert_eq!(f.pixel(i, j), want, "pose {pose:?}: pixel ({i}, {j})");
+                assert_eq!(
+                    f.pixel(i, j),
+                    want,
+                    "{tw}x{th}, pose {pose:?}: pixel ({i}, {j})"
+                );
                 checked += 1;
             }
         }
@@ -520,4 +534,57 @@ fn png_round_trip() {
     let back = image::open(&path).unwrap().to_rgb8();
     assert_eq!(back.dimensions(), (64, 64));
     assert_eq!(back.into_raw(), f.rgb);
+}
+
+#[test]
+fn odd_and_tiny_image_sizes() {
+    let mut b = SceneBuilder::new("wall");
+    let red = b.flat_material("red", [1.0, 0.0, 0.0]);
+    let t = b.texture(texture_from_fn("t.png", 8, 8, |x, _| [x as u8 * 30, 0, 0]));
+    let tex = b.textured_material("t", t);
+    wall_x(&mut b, 3.0, red);
+    // A textured strip in front of the left half.
+    b.object("strip", false).grid(
+        [2.0, 0.0, -100.0],
+        [0.0, 0.0, 200.0],
+        [0.0, 100.0, 0.0],
+        1,
+        1,
+        1.0,
+        [0.0, 0.0],
+        tex,
+    );
+    let scene = b.build(spawn());
+    let renderer = Renderer::new(&scene, &scene.all_objects());
+    for (w, h) in [
+        (1u32, 1u32),
+        (2, 3),
+        (3, 2),
+        (5, 7),
+        (7, 5),
+        (13, 1),
+        (1, 13),
+        (66, 9),
+    ] {
+        let cam = Camera {
+            width: w,
+            height: h,
+            ..camera(w, 0.0)
+        };
+        let mut f = Frame::new(0, 0);
+        renderer.render(&Pose::new(0.0, 0.0, 0.0), &cam, &mut f);
+        assert_eq!((f.width, f.height), (w, h));
+        for j in 0..h {
+            for i in 0..w {
+                let d = f.depth_at(i, j);
+                // Left of the centre (+y) the strip at x = 2, else the wall.
+                let left = (f64::from(i) + 0.5) < 0.5 * f64::from(w);
+                let want = if left { 2.0 } else { 3.0 };
+                assert!((d - want).abs() < 0.01, "{w}x{h} ({i}, {j}): {d}");
+            }
+        }
+    }
+    let mut f = Frame::new(4, 4);
+    renderer.render(&Pose::new(0.0, 0.0, 0.0), &camera(0, 0.0), &mut f);
+    assert!(f.rgb.is_empty() && f.depth.is_empty());
 }

@@ -48,16 +48,39 @@
 //!
 //! # Method
 //!
-//! A bounding volume hierarchy over the present triangles is culled against
-//! the view frustum and walked front to back. Each triangle facing the
-//! camera is clipped in camera space against the near plane and, when it
-//! reaches far off screen, against a guard band 8192 pixels around the
-//! image, then rasterised with exact fixed-point edge functions (top-left
-//! fill rule) into a visibility buffer of `1/z` and triangle ids. A resolve
-//! pass then shades each covered pixel once from per-triangle plane
-//! equations of `1/z`, `u/z` and `v/z` in screen space. Each frame is
-//! rendered by one thread with fixed operation order, so the output is
-//! bit-identical whatever the number of threads rendering other frames.
+//! [`Renderer::new`] puts the present objects' triangles in a bounding
+//! volume hierarchy (binned surface area heuristic, leaves of up to 8) and
+//! precomputes per triangle its plane, shade factors or shaded colour, and
+//! the world-space gradients of its texel coordinates; textures become mip
+//! chains. [`Renderer::render`] then, on the calling thread:
+//!
+//! 1. walks the hierarchy front to back, skipping nodes outside the view
+//!    frustum (near and far planes included) and nodes hidden behind what
+//!    is already drawn (hierarchical depth test against 8x8-pixel tiles
+//!    that keep their farthest `1/z`);
+//! 2. skips triangles whose back faces the camera (unless double sided),
+//!    transforms the three vertices to camera space, culls triangles
+//!    outside a frustum plane, clips those crossing the near plane in
+//!    camera space, and those reaching beyond a guard band of 8192 pixels
+//!    around the image against its sides, so that the snapped coordinates
+//!    stay small;
+//! 3. snaps vertices to 1/256 pixel and rasterises with exact integer edge
+//!    functions and the top-left fill rule (shared edges: no cracks, no
+//!    pixel twice); after a hierarchical depth test of its pixel box, each
+//!    triangle's `1/z`, a plane in screen space computed from the
+//!    unclipped triangle, is depth tested four pixels at a time into a
+//!    visibility buffer of `1/z` and triangle ids;
+//! 4. resolves each pixel once: depth `z = 1 / (1/z)`, and the colour from
+//!    the triangle's shaded colour or from its screen-space planes of
+//!    `s/z` and `t/z` (perspective-correct texel coordinates) and the
+//!    screen derivatives of `s` and `t` (mip level), four pixels at a time
+//!    for power-of-two textures.
+//!
+//! SIMD goes through the `wide` crate (safe, portable lanes). Each frame is
+//! rendered by one thread with a fixed order of operations, so the output
+//! is bit-identical whatever the number of threads rendering other frames
+//! into their own [`Frame`]s; a `Frame` allocates only when its size
+//! changes.
 
 mod bvh;
 mod raster;
@@ -149,9 +172,16 @@ impl Default for Camera {
 }
 
 impl Camera {
-    /// Focal length in pixels (the same along x and y).
+    /// Focal length in pixels (the same along x and y); the field of view
+    /// is taken within [0.001, 179] degrees.
     pub fn focal_px(&self) -> f32 {
-        let half = (f64::from(self.hfov_deg) * 0.5).to_radians();
+        let fov = f64::from(self.hfov_deg);
+        let fov = if fov.is_nan() {
+            60.0
+        } else {
+            fov.clamp(1e-3, 179.0)
+        };
+        let half = (fov * 0.5).to_radians();
         (0.5 * f64::from(self.width) / libm::tan(half)) as f32
     }
 
@@ -747,11 +777,7 @@ fn resolve_pow2(
         my1: f32x4::from(t.my[1]),
         shade: u16x8::from(t.color as u16),
     };
-    let lanes = f32x4::from([0.0, 1.0, 2.0, 3.0]);
-    let group = |k: usize| {
-        let iz: &[f32; 4] = inv_z[k..k + 4].try_into().unwrap_or(&[1.0; 4]);
-        q.quad(f32x4::from(*iz), f32x4::from(k as u32 as f32) + lanes)
-    };
+    let group = |k: usize| q.group(inv_z, k);
     if i1 - i0 >= 4 {
         let mut k = i0;
         loop {
@@ -803,6 +829,14 @@ struct Pow2Quad<'a> {
 }
 
 impl Pow2Quad<'_> {
+    /// [`Pow2Quad::quad`] of columns `k..k + 4` of a row's `1/z`.
+    #[inline(always)]
+    fn group(&self, inv_z: &[f32], k: usize) -> (f32x4, u32x4) {
+        let iz: &[f32; 4] = inv_z[k..k + 4].try_into().unwrap_or(&[1.0; 4]);
+        let x = f32x4::from(k as u32 as f32) + f32x4::from([0.0, 1.0, 2.0, 3.0]);
+        self.quad(f32x4::from(*iz), x)
+    }
+
     /// Depth and shaded colour of four pixels at columns `x` with stored
     /// `1/z` values `iz`.
     #[inline(always)]
