@@ -1,6 +1,7 @@
 //! `rpf`: the command-line driver of the pipeline. Every subcommand parses
 //! its arguments and calls into the library crates.
 
+mod datagen_cmd;
 mod episode_cmd;
 mod scenes_cmd;
 
@@ -22,6 +23,8 @@ struct Cli {
 enum Command {
     /// Houses: generate, inspect, render, map.
     Scenes(scenes_cmd::ScenesArgs),
+    /// Training data: rollouts into content-addressed Parquet shards.
+    Datagen(datagen_cmd::DatagenArgs),
     /// Benchmarks that print throughput figures.
     Bench(scenes_cmd::BenchArgs),
 }
@@ -43,6 +46,7 @@ fn main() -> Result<()> {
     }
     match cli.command {
         Command::Scenes(a) => scenes_cmd::run(a),
+        Command::Datagen(a) => datagen_cmd::run(a),
         Command::Bench(a) => scenes_cmd::bench(a),
     }
 }

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use anyhow::{Context, Result, bail};
 use clap::{Args, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
-use rpf_scenes::{NavConfig, NavGrid, Split, house, load_scene};
+use rpf_scenes::{Camera, Frame, NavConfig, NavGrid, Renderer, Split, house, load_scene};
 
 #[derive(Debug, Args)]
 pub struct ScenesArgs {
@@ -59,6 +59,39 @@ enum ScenesCommand {
     },
     /// Sample an episode (reference path and task) and print it as JSON.
     Episode(crate::episode_cmd::EpisodeArgs),
+    /// Render a first-person view (RGB PNG, optionally depth PNG).
+    Render {
+        /// Scene directory.
+        #[arg(long)]
+        scene: PathBuf,
+        /// Robot pose `x,y,theta` (metres, radians).
+        #[arg(long, value_parser = parse_pose, allow_hyphen_values = true)]
+        pose: rpf_core::Pose,
+        /// Output PNG file.
+        #[arg(long)]
+        out: PathBuf,
+        /// Also write the depth image (grey, near = bright) to this PNG.
+        #[arg(long)]
+        depth: Option<PathBuf>,
+        /// Image width in pixels.
+        #[arg(long, default_value_t = 256)]
+        width: u32,
+        /// Image height in pixels.
+        #[arg(long, default_value_t = 256)]
+        height: u32,
+        /// Horizontal field of view (degrees).
+        #[arg(long, default_value_t = 60.0)]
+        fov: f32,
+        /// Downward tilt (degrees).
+        #[arg(long, default_value_t = 15.0)]
+        tilt: f32,
+        /// Camera height (m).
+        #[arg(long, default_value_t = 1.2)]
+        eye_height: f32,
+        /// World variant r.
+        #[arg(long, default_value_t = 1.0)]
+        variant: f64,
+    },
 }
 
 #[derive(Debug, Args)]
@@ -75,12 +108,37 @@ enum BenchCommand {
         #[arg(long, default_value_t = 8)]
         count: u32,
     },
+    /// Renderer throughput on generated houses, one line per resolution.
+    Render {
+        /// Houses to average over (train split, indices 0..houses).
+        #[arg(long, default_value_t = 3)]
+        houses: u32,
+        /// Seconds of rendering per house and resolution.
+        #[arg(long, default_value_t = 2.0)]
+        seconds: f64,
+    },
+    /// End-to-end dataset making throughput.
+    Datagen(crate::datagen_cmd::BenchDatagenArgs),
     /// Expert search, geodesic fields and episode sampling throughput.
     Expert(crate::episode_cmd::BenchExpertArgs),
 }
 
 fn parse_split(s: &str) -> Result<Split, String> {
     s.parse()
+}
+
+fn parse_pose(s: &str) -> Result<rpf_core::Pose, String> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|x| x.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|e| format!("pose {s:?}: {e} (expected x,y,theta)"))?;
+    match v.as_slice() {
+        [x, y, t] if v.iter().all(|a| a.is_finite()) => Ok(rpf_core::Pose::new(*x, *y, *t)),
+        _ => Err(format!(
+            "pose {s:?}: expected three finite numbers x,y,theta"
+        )),
+    }
 }
 
 pub fn progress_bar(len: u64, what: &str) -> ProgressBar {
@@ -167,6 +225,49 @@ pub fn run(args: ScenesArgs) -> Result<()> {
             println!("{}", out.display());
         }
         ScenesCommand::Episode(a) => crate::episode_cmd::run(a)?,
+        ScenesCommand::Render {
+            scene,
+            pose,
+            out,
+            depth,
+            width,
+            height,
+            fov,
+            tilt,
+            eye_height,
+            variant,
+        } => {
+            let s =
+                load_scene(&scene).with_context(|| format!("loading scene {}", scene.display()))?;
+            let camera = Camera {
+                width,
+                height,
+                hfov_deg: fov,
+                tilt_deg: tilt,
+                eye_height,
+                ..Camera::default()
+            };
+            let renderer = Renderer::new(&s, &s.variant(variant));
+            let mut frame = Frame::for_camera(&camera);
+            renderer.render(&pose, &camera, &mut frame);
+            frame
+                .save_png(&out)
+                .with_context(|| format!("writing {}", out.display()))?;
+            if let Some(d) = depth {
+                let far = frame.depth.iter().copied().fold(0.0f32, f32::max).max(1e-3);
+                let img = image::GrayImage::from_fn(width, height, |i, j| {
+                    let z = frame.depth_at(i, j);
+                    image::Luma([if z > 0.0 {
+                        (255.0 * (1.0 - z / far)) as u8
+                    } else {
+                        0
+                    }])
+                });
+                img.save(&d)
+                    .with_context(|| format!("writing {}", d.display()))?;
+            }
+            println!("{}", out.display());
+        }
     }
     Ok(())
 }
@@ -192,6 +293,45 @@ pub fn bench(args: BenchArgs) -> Result<()> {
             );
         }
         BenchCommand::Expert(a) => crate::episode_cmd::bench_expert(a)?,
+        BenchCommand::Datagen(a) => crate::datagen_cmd::bench(a)?,
+        BenchCommand::Render { houses, seconds } => {
+            let scenes: Vec<_> = (0..houses)
+                .map(|i| {
+                    let files = house::generate_house(Split::Train, i)?;
+                    Ok(rpf_scenes::format::load_from(&files)?)
+                })
+                .collect::<Result<_>>()?;
+            let tris: usize = scenes.iter().map(|s| s.triangles.len()).sum();
+            for size in [64u32, 128] {
+                let camera = Camera {
+                    width: size,
+                    height: size,
+                    ..Camera::default()
+                };
+                let mut frames = 0u64;
+                let mut secs = 0.0;
+                for s in &scenes {
+                    let mask = s.variant(0.5);
+                    let renderer = Renderer::new(s, &mask);
+                    let grid = NavGrid::build(s, &mask, &NavConfig::default());
+                    let mut rng = rpf_core::Stream::derive("rpf bench render", &[]);
+                    let poses: Vec<_> = (0..256)
+                        .filter_map(|_| grid.sample_pose(&mut rng, 0.2))
+                        .collect();
+                    let r = rpf_scenes::bench_render(&renderer, &poses, &camera, seconds);
+                    frames += r.frames;
+                    secs += r.seconds;
+                }
+                println!(
+                    "render {size}x{size}: {:.0} frames/s per core",
+                    frames as f64 / secs
+                );
+            }
+            println!(
+                "({houses} generated train houses, world variant r = 0.5, {:.0} triangles on average, random free poses)",
+                tris as f64 / f64::from(houses.max(1))
+            );
+        }
     }
     Ok(())
 }

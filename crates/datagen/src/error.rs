@@ -47,6 +47,18 @@ pub enum DatagenError {
         /// The file concerned.
         path: PathBuf,
     },
+    /// An episode could not be made.
+    #[error("episode {index} of shard {shard} in scene {scene:?}: {message}")]
+    Episode {
+        /// Scene id.
+        scene: String,
+        /// Shard index.
+        shard: u32,
+        /// Episode index in the shard.
+        index: u32,
+        /// What failed.
+        message: String,
+    },
     /// A scene could not be loaded.
     #[error(transparent)]
     Scene(#[from] rpf_scenes::SceneError),
@@ -55,8 +67,14 @@ pub enum DatagenError {
 impl From<rpf_core::fsio::FsError> for DatagenError {
     fn from(e: rpf_core::fsio::FsError) -> Self {
         match e {
-            rpf_core::fsio::FsError::Io { op, path, source } => DatagenError::Io { op, path, source },
-            rpf_core::fsio::FsError::HashMismatch { path, expected, found } => DatagenError::HashMismatch {
+            rpf_core::fsio::FsError::Io { op, path, source } => {
+                DatagenError::Io { op, path, source }
+            }
+            rpf_core::fsio::FsError::HashMismatch {
+                path,
+                expected,
+                found,
+            } => DatagenError::HashMismatch {
                 expected: expected.to_hex(),
                 found: found.to_hex(),
                 path,

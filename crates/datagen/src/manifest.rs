@@ -79,15 +79,19 @@ impl DatasetManifest {
     /// Read a manifest.
     pub fn read(path: &Path) -> Result<Self, DatagenError> {
         let bytes = rpf_core::fsio::read(path)?;
-        let m: DatasetManifest = serde_json::from_slice(&bytes).map_err(|e| DatagenError::Invalid {
-            what: "dataset manifest",
-            message: e.to_string(),
-            path: path.to_path_buf(),
-        })?;
+        let m: DatasetManifest =
+            serde_json::from_slice(&bytes).map_err(|e| DatagenError::Invalid {
+                what: "dataset manifest",
+                message: e.to_string(),
+                path: path.to_path_buf(),
+            })?;
         if m.format != MANIFEST_FORMAT {
             return Err(DatagenError::Invalid {
                 what: "dataset manifest",
-                message: format!("format {} is not supported (expected {MANIFEST_FORMAT})", m.format),
+                message: format!(
+                    "format {} is not supported (expected {MANIFEST_FORMAT})",
+                    m.format
+                ),
                 path: path.to_path_buf(),
             });
         }
@@ -96,7 +100,12 @@ impl DatasetManifest {
             if let Some(prev) = seen.insert(s.index, s.key) {
                 return Err(DatagenError::Invalid {
                     what: "dataset manifest",
-                    message: format!("shard index {} appears twice ({} and {})", s.index, prev.short(12), s.key.short(12)),
+                    message: format!(
+                        "shard index {} appears twice ({} and {})",
+                        s.index,
+                        prev.short(12),
+                        s.key.short(12)
+                    ),
                     path: path.to_path_buf(),
                 });
             }
@@ -113,7 +122,9 @@ impl DatasetManifest {
 
 /// Path of a shard file inside a dataset directory.
 pub fn shard_path(dataset_dir: &Path, key: &ContentHash) -> PathBuf {
-    dataset_dir.join("shards").join(format!("{}.parquet", key.to_hex()))
+    dataset_dir
+        .join("shards")
+        .join(format!("{}.parquet", key.to_hex()))
 }
 
 /// Result of checking one shard against its manifest entry.
@@ -144,7 +155,9 @@ pub fn check_shard(dataset_dir: &Path, entry: &ShardEntry) -> ShardStatus {
         Ok(h) if h != entry.file_hash => ShardStatus::HashMismatch { found: h },
         Ok(_) => match crate::shard::ShardReader::open(&path) {
             Err(e) => ShardStatus::Unreadable(e.to_string()),
-            Ok(r) if r.rows != entry.rows => ShardStatus::Unreadable(format!("{} rows, manifest says {}", r.rows, entry.rows)),
+            Ok(r) if r.rows != entry.rows => {
+                ShardStatus::Unreadable(format!("{} rows, manifest says {}", r.rows, entry.rows))
+            }
             Ok(_) => ShardStatus::Ok,
         },
     }

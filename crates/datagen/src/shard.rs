@@ -11,16 +11,16 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use arrow::array::{
-    Array, ArrayRef, BinaryArray, BooleanArray, FixedSizeListArray, Float32Array, Float64Array, ListArray,
-    RecordBatch, StringArray, UInt8Array, UInt16Array, UInt64Array,
+    Array, ArrayRef, BinaryArray, BooleanArray, FixedSizeListArray, Float32Array, Float64Array,
+    ListArray, RecordBatch, StringArray, UInt8Array, UInt16Array, UInt64Array,
 };
 use arrow::buffer::{OffsetBuffer, ScalarBuffer};
 use arrow::datatypes::{DataType, Field, FieldRef, Schema, SchemaRef};
 use parquet::arrow::ArrowWriter;
 use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 use parquet::basic::{Compression, ZstdLevel};
-use parquet::file::properties::{EnabledStatistics, WriterProperties};
 use parquet::file::metadata::KeyValue;
+use parquet::file::properties::{EnabledStatistics, WriterProperties};
 use parquet::schema::types::ColumnPath;
 
 use crate::error::DatagenError;
@@ -97,7 +97,7 @@ pub struct EpisodeRecord {
     /// Good-action masks at the true pose before each action (bit a set iff
     /// action a is good), T.
     pub good: Vec<u8>,
-    /// True world poses before each action, T.
+    /// True world poses: before each action, then the final pose (T + 1).
     pub poses: Vec<[f32; 3]>,
     /// Whether each executed action collided, T.
     pub collisions: Vec<bool>,
@@ -126,12 +126,15 @@ impl EpisodeRecord {
             (self.path_poses.len(), j, "path_poses"),
             (self.obs_images.len(), t * img, "obs_images bytes"),
             (self.good.len(), t, "good"),
-            (self.poses.len(), t, "poses"),
+            (self.poses.len(), t + 1, "poses"),
             (self.collisions.len(), t, "collisions"),
         ];
         for (got, want, what) in checks {
             if got != want {
-                return Err(format!("episode {}: {what} has length {got}, expected {want}", self.episode));
+                return Err(format!(
+                    "episode {}: {what} has length {got}, expected {want}",
+                    self.episode
+                ));
             }
         }
         Ok(())
@@ -172,8 +175,14 @@ pub fn schema() -> SchemaRef {
         f("path_poses", list_of(pose_type())),
         f("homing", DataType::Boolean),
         f("walk_start", pose_type()),
-        f("start_world", DataType::FixedSizeList(item(DataType::Float64), 3)),
-        f("goal_world", DataType::FixedSizeList(item(DataType::Float64), 3)),
+        f(
+            "start_world",
+            DataType::FixedSizeList(item(DataType::Float64), 3),
+        ),
+        f(
+            "goal_world",
+            DataType::FixedSizeList(item(DataType::Float64), 3),
+        ),
         f("obs_images", DataType::Binary),
         f("actions", list_of(DataType::UInt8)),
         f("good", list_of(DataType::UInt8)),
@@ -182,35 +191,69 @@ pub fn schema() -> SchemaRef {
     ]))
 }
 
-fn offsets(rows: &[EpisodeRecord], len: impl Fn(&EpisodeRecord) -> usize) -> Result<OffsetBuffer<i32>, DatagenError> {
+fn offsets(
+    rows: &[EpisodeRecord],
+    len: impl Fn(&EpisodeRecord) -> usize,
+) -> Result<OffsetBuffer<i32>, DatagenError> {
     let mut o = Vec::with_capacity(rows.len() + 1);
     let mut acc: i64 = 0;
     o.push(0i32);
     for r in rows {
         acc += len(r) as i64;
-        let v = i32::try_from(acc).map_err(|_| DatagenError::Schema("row group too large for 32-bit offsets; lower row_group_episodes".into()))?;
+        let v = i32::try_from(acc).map_err(|_| {
+            DatagenError::Schema(
+                "row group too large for 32-bit offsets; lower row_group_episodes".into(),
+            )
+        })?;
         o.push(v);
     }
     Ok(OffsetBuffer::new(ScalarBuffer::from(o)))
 }
 
-fn u8_list(rows: &[EpisodeRecord], get: impl Fn(&EpisodeRecord) -> &[u8]) -> Result<ArrayRef, DatagenError> {
+fn u8_list(
+    rows: &[EpisodeRecord],
+    get: impl Fn(&EpisodeRecord) -> &[u8],
+) -> Result<ArrayRef, DatagenError> {
     let off = offsets(rows, |r| get(r).len())?;
     let values: Vec<u8> = rows.iter().flat_map(|r| get(r).iter().copied()).collect();
-    Ok(Arc::new(ListArray::new(item(DataType::UInt8), off, Arc::new(UInt8Array::from(values)), None)))
+    Ok(Arc::new(ListArray::new(
+        item(DataType::UInt8),
+        off,
+        Arc::new(UInt8Array::from(values)),
+        None,
+    )))
 }
 
 fn pose_array(values: Vec<f32>) -> FixedSizeListArray {
-    FixedSizeListArray::new(item(DataType::Float32), 3, Arc::new(Float32Array::from(values)), None)
+    FixedSizeListArray::new(
+        item(DataType::Float32),
+        3,
+        Arc::new(Float32Array::from(values)),
+        None,
+    )
 }
 
-fn pose_list(rows: &[EpisodeRecord], get: impl Fn(&EpisodeRecord) -> &[[f32; 3]]) -> Result<ArrayRef, DatagenError> {
+fn pose_list(
+    rows: &[EpisodeRecord],
+    get: impl Fn(&EpisodeRecord) -> &[[f32; 3]],
+) -> Result<ArrayRef, DatagenError> {
     let off = offsets(rows, |r| get(r).len())?;
-    let values: Vec<f32> = rows.iter().flat_map(|r| get(r).iter().flatten().copied()).collect();
-    Ok(Arc::new(ListArray::new(item(pose_type()), off, Arc::new(pose_array(values)), None)))
+    let values: Vec<f32> = rows
+        .iter()
+        .flat_map(|r| get(r).iter().flatten().copied())
+        .collect();
+    Ok(Arc::new(ListArray::new(
+        item(pose_type()),
+        off,
+        Arc::new(pose_array(values)),
+        None,
+    )))
 }
 
-fn binary(rows: &[EpisodeRecord], get: impl Fn(&EpisodeRecord) -> &[u8]) -> Result<ArrayRef, DatagenError> {
+fn binary(
+    rows: &[EpisodeRecord],
+    get: impl Fn(&EpisodeRecord) -> &[u8],
+) -> Result<ArrayRef, DatagenError> {
     let off = offsets(rows, |r| get(r).len())?;
     let mut values = Vec::with_capacity(off.last() as usize);
     for r in rows {
@@ -226,17 +269,34 @@ pub fn to_batch(rows: &[EpisodeRecord]) -> Result<RecordBatch, DatagenError> {
     }
     let f64x3 = |get: fn(&EpisodeRecord) -> [f64; 3]| -> ArrayRef {
         let v: Vec<f64> = rows.iter().flat_map(get).collect();
-        Arc::new(FixedSizeListArray::new(item(DataType::Float64), 3, Arc::new(Float64Array::from(v)), None))
+        Arc::new(FixedSizeListArray::new(
+            item(DataType::Float64),
+            3,
+            Arc::new(Float64Array::from(v)),
+            None,
+        ))
     };
     let columns: Vec<ArrayRef> = vec![
-        Arc::new(UInt64Array::from_iter_values(rows.iter().map(|r| r.episode))),
-        Arc::new(StringArray::from_iter_values(rows.iter().map(|r| r.scene_id.as_str()))),
-        Arc::new(StringArray::from_iter_values(rows.iter().map(|r| r.scene_hash.as_str()))),
-        Arc::new(StringArray::from_iter_values(rows.iter().map(|r| r.task.as_str()))),
+        Arc::new(UInt64Array::from_iter_values(
+            rows.iter().map(|r| r.episode),
+        )),
+        Arc::new(StringArray::from_iter_values(
+            rows.iter().map(|r| r.scene_id.as_str()),
+        )),
+        Arc::new(StringArray::from_iter_values(
+            rows.iter().map(|r| r.scene_hash.as_str()),
+        )),
+        Arc::new(StringArray::from_iter_values(
+            rows.iter().map(|r| r.task.as_str()),
+        )),
         Arc::new(UInt64Array::from_iter_values(rows.iter().map(|r| r.seed))),
         Arc::new(Float32Array::from_iter_values(rows.iter().map(|r| r.noise))),
-        Arc::new(Float32Array::from_iter_values(rows.iter().map(|r| r.demo_r))),
-        Arc::new(Float32Array::from_iter_values(rows.iter().map(|r| r.exec_r))),
+        Arc::new(Float32Array::from_iter_values(
+            rows.iter().map(|r| r.demo_r),
+        )),
+        Arc::new(Float32Array::from_iter_values(
+            rows.iter().map(|r| r.exec_r),
+        )),
         Arc::new(UInt8Array::from_iter_values(rows.iter().map(|r| r.bucket))),
         Arc::new(UInt16Array::from_iter_values(rows.iter().map(|r| r.height))),
         Arc::new(UInt16Array::from_iter_values(rows.iter().map(|r| r.width))),
@@ -245,7 +305,9 @@ pub fn to_batch(rows: &[EpisodeRecord]) -> Result<RecordBatch, DatagenError> {
         binary(rows, |r| &r.ref_images)?,
         u8_list(rows, |r| &r.path_actions)?,
         pose_list(rows, |r| &r.path_poses)?,
-        Arc::new(BooleanArray::from(rows.iter().map(|r| r.homing).collect::<Vec<_>>())),
+        Arc::new(BooleanArray::from(
+            rows.iter().map(|r| r.homing).collect::<Vec<_>>(),
+        )),
         Arc::new(pose_array(rows.iter().flat_map(|r| r.walk_start).collect())),
         f64x3(|r| r.start_world),
         f64x3(|r| r.goal_world),
@@ -255,8 +317,16 @@ pub fn to_batch(rows: &[EpisodeRecord]) -> Result<RecordBatch, DatagenError> {
         pose_list(rows, |r| &r.poses)?,
         {
             let off = offsets(rows, |r| r.collisions.len())?;
-            let values: Vec<bool> = rows.iter().flat_map(|r| r.collisions.iter().copied()).collect();
-            Arc::new(ListArray::new(item(DataType::Boolean), off, Arc::new(BooleanArray::from(values)), None))
+            let values: Vec<bool> = rows
+                .iter()
+                .flat_map(|r| r.collisions.iter().copied())
+                .collect();
+            Arc::new(ListArray::new(
+                item(DataType::Boolean),
+                off,
+                Arc::new(BooleanArray::from(values)),
+                None,
+            ))
         },
     ];
     RecordBatch::try_new(schema(), columns).map_err(|e| DatagenError::Schema(e.to_string()))
@@ -292,14 +362,27 @@ fn parquet_err(path: &Path) -> impl Fn(parquet::errors::ParquetError) -> Datagen
 }
 
 /// Encode episodes as Parquet bytes (deterministic for the same input).
-pub fn encode(rows: &[EpisodeRecord], opts: &WriteOptions, label: &Path) -> Result<Vec<u8>, DatagenError> {
+pub fn encode(
+    rows: &[EpisodeRecord],
+    opts: &WriteOptions,
+    label: &Path,
+) -> Result<Vec<u8>, DatagenError> {
     let mut kv = vec![
         KeyValue::new(meta_keys::SCHEMA.to_string(), SCHEMA_VERSION.to_string()),
-        KeyValue::new(meta_keys::IMAGE_LAYOUT.to_string(), IMAGE_LAYOUT.to_string()),
+        KeyValue::new(
+            meta_keys::IMAGE_LAYOUT.to_string(),
+            IMAGE_LAYOUT.to_string(),
+        ),
     ];
-    kv.extend(opts.metadata.iter().map(|(k, v)| KeyValue::new(k.clone(), v.clone())));
+    kv.extend(
+        opts.metadata
+            .iter()
+            .map(|(k, v)| KeyValue::new(k.clone(), v.clone())),
+    );
     let mut props = WriterProperties::builder()
-        .set_compression(Compression::ZSTD(ZstdLevel::try_new(opts.zstd_level).map_err(parquet_err(label))?))
+        .set_compression(Compression::ZSTD(
+            ZstdLevel::try_new(opts.zstd_level).map_err(parquet_err(label))?,
+        ))
         .set_max_row_group_row_count(Some(opts.row_group_episodes.max(1)))
         .set_created_by(format!("rpf-datagen {}", env!("CARGO_PKG_VERSION")))
         .set_key_value_metadata(Some(kv));
@@ -310,7 +393,8 @@ pub fn encode(rows: &[EpisodeRecord], opts: &WriteOptions, label: &Path) -> Resu
     }
     let mut out = Vec::new();
     {
-        let mut w = ArrowWriter::try_new(&mut out, schema(), Some(props.build())).map_err(parquet_err(label))?;
+        let mut w = ArrowWriter::try_new(&mut out, schema(), Some(props.build()))
+            .map_err(parquet_err(label))?;
         for chunk in rows.chunks(opts.row_group_episodes.max(1)) {
             let batch = to_batch(chunk)?;
             w.write(&batch).map_err(parquet_err(label))?;
@@ -321,7 +405,11 @@ pub fn encode(rows: &[EpisodeRecord], opts: &WriteOptions, label: &Path) -> Resu
     Ok(out)
 }
 
-fn col<'a, T: 'static>(batch: &'a RecordBatch, name: &str, path: &Path) -> Result<&'a T, DatagenError> {
+fn col<'a, T: 'static>(
+    batch: &'a RecordBatch,
+    name: &str,
+    path: &Path,
+) -> Result<&'a T, DatagenError> {
     batch
         .column_by_name(name)
         .and_then(|c| c.as_any().downcast_ref::<T>())
@@ -333,7 +421,10 @@ fn col<'a, T: 'static>(batch: &'a RecordBatch, name: &str, path: &Path) -> Resul
 
 fn list_u8(l: &ListArray, i: usize) -> Vec<u8> {
     let v = l.value(i);
-    v.as_any().downcast_ref::<UInt8Array>().map(|a| a.values().to_vec()).unwrap_or_default()
+    v.as_any()
+        .downcast_ref::<UInt8Array>()
+        .map(|a| a.values().to_vec())
+        .unwrap_or_default()
 }
 
 fn list_pose(l: &ListArray, i: usize) -> Vec<[f32; 3]> {
@@ -353,13 +444,15 @@ fn list_pose(l: &ListArray, i: usize) -> Vec<[f32; 3]> {
 fn fsl_f32(a: &FixedSizeListArray, i: usize) -> [f32; 3] {
     let v = a.value(i);
     let f = v.as_any().downcast_ref::<Float32Array>();
-    f.map(|f| [f.value(0), f.value(1), f.value(2)]).unwrap_or_default()
+    f.map(|f| [f.value(0), f.value(1), f.value(2)])
+        .unwrap_or_default()
 }
 
 fn fsl_f64(a: &FixedSizeListArray, i: usize) -> [f64; 3] {
     let v = a.value(i);
     let f = v.as_any().downcast_ref::<Float64Array>();
-    f.map(|f| [f.value(0), f.value(1), f.value(2)]).unwrap_or_default()
+    f.map(|f| [f.value(0), f.value(1), f.value(2)])
+        .unwrap_or_default()
 }
 
 /// Decode the episodes of one record batch.
@@ -445,7 +538,10 @@ pub struct ShardReader {
 
 impl std::fmt::Debug for ShardReader {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("ShardReader").field("path", &self.path).field("rows", &self.rows).finish()
+        f.debug_struct("ShardReader")
+            .field("path", &self.path)
+            .field("rows", &self.rows)
+            .finish()
     }
 }
 
@@ -466,18 +562,33 @@ impl ShardReader {
         let metadata: Vec<(String, String)> = md
             .file_metadata()
             .key_value_metadata()
-            .map(|kv| kv.iter().map(|k| (k.key.clone(), k.value.clone().unwrap_or_default())).collect())
+            .map(|kv| {
+                kv.iter()
+                    .map(|k| (k.key.clone(), k.value.clone().unwrap_or_default()))
+                    .collect()
+            })
             .unwrap_or_default();
-        let version = metadata.iter().find(|(k, _)| k == meta_keys::SCHEMA).map(|(_, v)| v.as_str());
+        let version = metadata
+            .iter()
+            .find(|(k, _)| k == meta_keys::SCHEMA)
+            .map(|(_, v)| v.as_str());
         if version != Some(SCHEMA_VERSION.to_string().as_str()) {
             return Err(DatagenError::Parquet {
                 message: format!("schema version {version:?} is not {SCHEMA_VERSION}"),
                 path: path.to_path_buf(),
             });
         }
-        let rg = md.row_groups().first().map(|r| r.num_rows() as usize).unwrap_or(1).max(1);
+        let rg = md
+            .row_groups()
+            .first()
+            .map(|r| r.num_rows() as usize)
+            .unwrap_or(1)
+            .max(1);
         let rows = md.file_metadata().num_rows() as u64;
-        let inner = builder.with_batch_size(rg).build().map_err(parquet_err(path))?;
+        let inner = builder
+            .with_batch_size(rg)
+            .build()
+            .map_err(parquet_err(path))?;
         Ok(Self {
             path: path.to_path_buf(),
             inner,
@@ -488,7 +599,10 @@ impl ShardReader {
 
     /// Value of a footer metadata key.
     pub fn meta(&self, key: &str) -> Option<&str> {
-        self.metadata.iter().find(|(k, _)| k == key).map(|(_, v)| v.as_str())
+        self.metadata
+            .iter()
+            .find(|(k, _)| k == key)
+            .map(|(_, v)| v.as_str())
     }
 }
 

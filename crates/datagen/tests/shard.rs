@@ -10,7 +10,11 @@ fn record(i: u64, j: usize, t: usize) -> EpisodeRecord {
         episode: i,
         scene_id: format!("train-{i:04}"),
         scene_hash: format!("{:064x}", i + 1),
-        task: if i % 2 == 0 { "follow".into() } else { "home".into() },
+        task: if i % 2 == 0 {
+            "follow".into()
+        } else {
+            "home".into()
+        },
         seed: 1000 + i,
         noise: 0.2,
         demo_r: 0.5,
@@ -30,14 +34,16 @@ fn record(i: u64, j: usize, t: usize) -> EpisodeRecord {
         obs_images: (0..t * img).map(|k| byte(k + 5)).collect(),
         actions: (0..t).map(|k| (k % 4) as u8).collect(),
         good: (0..t).map(|k| (k % 16) as u8).collect(),
-        poses: (0..t).map(|k| [k as f32, 0.25, 0.125]).collect(),
+        poses: (0..=t).map(|k| [k as f32, 0.25, 0.125]).collect(),
         collisions: (0..t).map(|k| k % 5 == 0).collect(),
     }
 }
 
 #[test]
 fn every_column_reads_back() {
-    let rows: Vec<EpisodeRecord> = (0..37).map(|i| record(i, 3 + (i as usize % 4), 5 + (i as usize % 3))).collect();
+    let rows: Vec<EpisodeRecord> = (0..37)
+        .map(|i| record(i, 3 + (i as usize % 4), 5 + (i as usize % 3)))
+        .collect();
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("x.parquet");
     let opts = WriteOptions {
@@ -46,7 +52,11 @@ fn every_column_reads_back() {
         ..WriteOptions::default()
     };
     let bytes = shard::encode(&rows, &opts, &path).unwrap();
-    assert_eq!(bytes, shard::encode(&rows, &opts, &path).unwrap(), "encoding is deterministic");
+    assert_eq!(
+        bytes,
+        shard::encode(&rows, &opts, &path).unwrap(),
+        "encoding is deterministic"
+    );
     std::fs::write(&path, &bytes).unwrap();
     let reader = ShardReader::open(&path).unwrap();
     assert_eq!(reader.rows, 37);
@@ -60,7 +70,10 @@ fn every_column_reads_back() {
         groups += 1;
         back.extend(g);
     }
-    assert_eq!(groups, 5, "row groups of 8 episodes are streamed one at a time");
+    assert_eq!(
+        groups, 5,
+        "row groups of 8 episodes are streamed one at a time"
+    );
     assert_eq!(back, rows);
 }
 
@@ -69,7 +82,10 @@ fn inconsistent_records_are_refused() {
     let mut r = record(0, 3, 4);
     r.good.pop();
     let e = shard::encode(&[r], &WriteOptions::default(), std::path::Path::new("x")).unwrap_err();
-    assert!(e.to_string().contains("good has length 3, expected 4"), "{e}");
+    assert!(
+        e.to_string().contains("good has length 3, expected 4"),
+        "{e}"
+    );
 }
 
 #[test]

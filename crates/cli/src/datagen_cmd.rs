@@ -1,0 +1,242 @@
+//! `rpf datagen ...` and `rpf bench datagen`.
+
+use std::ops::Range;
+use std::path::PathBuf;
+
+use anyhow::{Context, Result, bail};
+use clap::{Args, Subcommand};
+use rpf_datagen::config::DatagenConfig;
+use rpf_datagen::manifest::{DatasetManifest, ShardStatus};
+use rpf_datagen::policy::Behaviour;
+use rpf_datagen::run::{self, RunOptions};
+
+use crate::scenes_cmd::progress_bar;
+
+/// Make, check and assemble training datasets.
+#[derive(Debug, Args)]
+#[command(args_conflicts_with_subcommands = true)]
+pub struct DatagenArgs {
+    #[command(subcommand)]
+    command: Option<DatagenCommand>,
+    #[command(flatten)]
+    make: MakeArgs,
+}
+
+#[derive(Debug, Args)]
+struct Locations {
+    /// Root of datasets (shards go to <datasets>/<name>/shards/).
+    #[arg(long, default_value = "datasets")]
+    datasets: PathBuf,
+    /// Directory of dataset manifests (<manifests>/<name>.json).
+    #[arg(long, default_value = "manifests/datasets")]
+    manifests: PathBuf,
+}
+
+#[derive(Debug, Args)]
+struct MakeArgs {
+    /// Datagen config (configs/datagen/*.toml).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Only make shards A..B (for job arrays); combine with `rpf datagen gather`.
+    #[arg(long, value_parser = parse_range)]
+    shards: Option<Range<u32>>,
+    /// Delete shard files that the config no longer owns.
+    #[arg(long)]
+    prune: bool,
+    #[command(flatten)]
+    loc: Locations,
+}
+
+#[derive(Debug, Subcommand)]
+enum DatagenCommand {
+    /// Check every shard of a manifest against its content hash; names the bad ones.
+    Verify {
+        /// Dataset manifest.
+        #[arg(long)]
+        manifest: PathBuf,
+        /// Root of datasets.
+        #[arg(long, default_value = "datasets")]
+        datasets: PathBuf,
+    },
+    /// Build the manifest from shards made anywhere (e.g. by several jobs).
+    Gather {
+        /// Datagen config.
+        #[arg(long)]
+        config: PathBuf,
+        #[command(flatten)]
+        loc: Locations,
+    },
+}
+
+fn parse_range(s: &str) -> Result<Range<u32>, String> {
+    let (a, b) = s
+        .split_once("..")
+        .ok_or_else(|| format!("{s:?}: expected A..B"))?;
+    let a: u32 = a.trim().parse().map_err(|e| format!("{s:?}: {e}"))?;
+    let b: u32 = b.trim().parse().map_err(|e| format!("{s:?}: {e}"))?;
+    if a >= b {
+        return Err(format!("{s:?}: empty range"));
+    }
+    Ok(a..b)
+}
+
+fn read_config(path: &PathBuf) -> Result<DatagenConfig> {
+    DatagenConfig::read(path).with_context(|| format!("reading datagen config {}", path.display()))
+}
+
+fn expert(cfg: &DatagenConfig) -> Behaviour<'static> {
+    Behaviour {
+        learned: None,
+        beta: 1.0,
+        random_action_rate: cfg.behaviour.random_action_rate,
+    }
+}
+
+#[allow(clippy::print_stdout)]
+pub fn run(args: DatagenArgs) -> Result<()> {
+    match args.command {
+        Some(DatagenCommand::Verify { manifest, datasets }) => {
+            let m = DatasetManifest::read(&manifest)
+                .with_context(|| format!("reading {}", manifest.display()))?;
+            let dir = datasets.join(&m.name);
+            let bad = run::verify(&m, &dir);
+            for (e, status) in &bad {
+                let what = match status {
+                    ShardStatus::Ok => continue,
+                    ShardStatus::Missing => "missing".to_string(),
+                    ShardStatus::HashMismatch { found } => format!(
+                        "content hash {} != {}",
+                        found.short(16),
+                        e.file_hash.short(16)
+                    ),
+                    ShardStatus::Unreadable(m) => m.clone(),
+                };
+                println!(
+                    "BAD shard {} ({}): {what}",
+                    e.index,
+                    rpf_datagen::manifest::shard_path(&dir, &e.key).display()
+                );
+            }
+            if !bad.is_empty() {
+                bail!(
+                    "{} of {} shards of {} failed verification",
+                    bad.len(),
+                    m.shards.len(),
+                    m.name
+                );
+            }
+            println!(
+                "{}: {} shards, {} episodes: all verify",
+                m.name,
+                m.shards.len(),
+                m.rows()
+            );
+        }
+        Some(DatagenCommand::Gather { config, loc }) => {
+            let cfg = read_config(&config)?;
+            let opts = RunOptions {
+                datasets: loc.datasets,
+                manifests: loc.manifests,
+                ..RunOptions::default()
+            };
+            let m = run::gather(&cfg, &expert(&cfg), &opts)
+                .with_context(|| format!("gathering dataset {}", cfg.name))?;
+            println!(
+                "{}: {} shards, {} episodes -> {}",
+                m.name,
+                m.shards.len(),
+                m.rows(),
+                opts.manifest_path(&cfg).display()
+            );
+        }
+        None => {
+            let Some(config) = args.make.config else {
+                bail!("rpf datagen needs --config FILE (or a subcommand: verify, gather)");
+            };
+            let cfg = read_config(&config)?;
+            let opts = RunOptions {
+                datasets: args.make.loc.datasets,
+                manifests: args.make.loc.manifests,
+                shards: args.make.shards,
+                prune: args.make.prune,
+            };
+            let range = opts.shards.clone().unwrap_or(0..cfg.shard_count());
+            let total = u64::from(range.end - range.start) * u64::from(cfg.episodes_per_shard);
+            let bar = progress_bar(total, &format!("episodes ({})", cfg.name));
+            let report =
+                run::run(&cfg, &expert(&cfg), &opts, &|n| bar.inc(n)).with_context(|| {
+                    format!("making dataset {} from {}", cfg.name, config.display())
+                })?;
+            bar.finish_and_clear();
+            println!(
+                "{}: {} shards built, {} skipped (already made and verified); {} episodes in {:.1} s ({:.1} episodes/s, {:.1} MB)",
+                cfg.name,
+                report.built.len(),
+                report.skipped.len(),
+                report.episodes,
+                report.seconds,
+                report.episodes as f64 / report.seconds.max(1e-9),
+                report.bytes as f64 / 1e6
+            );
+            for f in &report.stale {
+                println!(
+                    "stale: {} (not part of this config; --prune deletes it)",
+                    f.display()
+                );
+            }
+            for f in &report.pruned {
+                println!("pruned: {}", f.display());
+            }
+            if let Some(m) = report.manifest {
+                println!("manifest: {}", m.display());
+            }
+        }
+    }
+    Ok(())
+}
+
+/// `rpf bench datagen`.
+#[derive(Debug, Args)]
+pub struct BenchDatagenArgs {
+    /// Datagen config to measure.
+    #[arg(long, default_value = "configs/datagen/default.toml")]
+    config: PathBuf,
+    /// Houses to use (from the config's split).
+    #[arg(long, default_value_t = 2)]
+    houses: u32,
+    /// Shards per house.
+    #[arg(long, default_value_t = 2)]
+    shards: u32,
+}
+
+#[allow(clippy::print_stdout)]
+pub fn bench(args: BenchDatagenArgs) -> Result<()> {
+    let mut cfg = read_config(&args.config)?;
+    cfg.houses = args.houses;
+    cfg.shards_per_house = args.shards;
+    let tmp = std::env::temp_dir().join(format!("rpf-bench-datagen-{}", std::process::id()));
+    cfg.scenes = tmp.join("scenes");
+    let opts = RunOptions {
+        datasets: tmp.join("datasets"),
+        manifests: tmp.join("manifests"),
+        ..RunOptions::default()
+    };
+    // Houses are generated first so that only episode making is timed.
+    run::plan(&cfg, &expert(&cfg))?;
+    let report = run::run(&cfg, &expert(&cfg), &opts, &|_| {})?;
+    let _ = std::fs::remove_dir_all(&tmp);
+    let eps = report.episodes as f64 / report.seconds;
+    println!("datagen: {eps:.1} episodes/s");
+    println!(
+        "  {:.1} MB/s written, {:.0} bytes per episode ({} episodes, {}x{}, J = {}, T = {}, {} threads)",
+        report.bytes as f64 / 1e6 / report.seconds,
+        report.bytes as f64 / report.episodes.max(1) as f64,
+        report.episodes,
+        cfg.camera.width,
+        cfg.camera.height,
+        cfg.episodes.j,
+        cfg.steps(),
+        rayon::current_num_threads()
+    );
+    Ok(())
+}

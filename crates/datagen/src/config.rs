@@ -1,0 +1,217 @@
+//! Datagen configs (`configs/datagen/*.toml`).
+
+use std::path::{Path, PathBuf};
+
+use rpf_core::ContentHash;
+use rpf_scenes::Split;
+use rpf_scenes::render::Camera;
+use rpf_sim::episode::ClearanceBucket;
+use serde::{Deserialize, Serialize};
+
+use crate::error::DatagenError;
+
+/// Which episodes a dataset holds.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EpisodeMix {
+    /// Reference length J (actions).
+    pub j: u32,
+    /// Execution steps T; default ceil(4 J / 3).
+    #[serde(default)]
+    pub t: Option<u32>,
+    /// Actuation noise factor n.
+    pub noise: f64,
+    /// Clearance buckets of the reference paths, drawn uniformly.
+    pub buckets: Vec<ClearanceBucket>,
+    /// Probability that an episode is homing rather than following.
+    pub homing: f64,
+    /// Probability that the execution world differs from the
+    /// demonstration world (r = 0.5); its r is then drawn uniformly from
+    /// `exec_rs`.
+    pub world_change: f64,
+    /// Execution world variants used for world changes.
+    pub exec_rs: Vec<f64>,
+}
+
+/// The behaviour policy that drives the roll-outs.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BehaviourConfig {
+    /// Probability of replacing the expert's action by a random turn or
+    /// forward move at a step (so the data shows recovery from drift).
+    pub random_action_rate: f64,
+}
+
+/// A datagen config.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DatagenConfig {
+    /// Dataset name: shards go to `<datasets>/<name>/shards/`, the manifest
+    /// to `<manifests>/<name>.json`.
+    pub name: String,
+    /// Root seed.
+    pub seed: u64,
+    /// Root directory of generated scenes (`<scenes>/<split>/<id>/`);
+    /// missing houses are generated there. A local path: it is not written
+    /// into shards or manifests and does not enter any hash.
+    #[serde(default = "default_scenes", skip_serializing)]
+    pub scenes: PathBuf,
+    /// Split of the houses.
+    pub split: Split,
+    /// Houses `0..houses` of the split.
+    pub houses: u32,
+    /// Shards per house.
+    pub shards_per_house: u32,
+    /// Episodes per shard.
+    pub episodes_per_shard: u32,
+    /// Episodes per Parquet row group (the unit a reader decodes).
+    #[serde(default = "default_row_group")]
+    pub row_group_episodes: u32,
+    /// The camera.
+    pub camera: Camera,
+    /// The episodes.
+    pub episodes: EpisodeMix,
+    /// The behaviour policy.
+    pub behaviour: BehaviourConfig,
+}
+
+fn default_scenes() -> PathBuf {
+    PathBuf::from("datasets/scenes")
+}
+
+fn default_row_group() -> u32 {
+    16
+}
+
+/// What determines the content of a shard besides its scene, index and
+/// the behaviour policy: everything in the config except names, paths and
+/// the number of houses or shards.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ContentConfig<'a> {
+    /// Root seed.
+    pub seed: u64,
+    /// Split.
+    pub split: Split,
+    /// Episodes per shard.
+    pub episodes_per_shard: u32,
+    /// Row group size.
+    pub row_group_episodes: u32,
+    /// Camera.
+    pub camera: &'a Camera,
+    /// Episodes.
+    pub episodes: &'a EpisodeMix,
+    /// Behaviour.
+    pub behaviour: &'a BehaviourConfig,
+}
+
+impl DatagenConfig {
+    /// Parse and check a config file.
+    pub fn read(path: &Path) -> Result<Self, DatagenError> {
+        let text = std::fs::read_to_string(path).map_err(|e| DatagenError::Io {
+            op: "reading config",
+            path: path.to_path_buf(),
+            source: e,
+        })?;
+        Self::parse(&text, path)
+    }
+
+    /// Parse and check config text (`path` is for messages).
+    pub fn parse(text: &str, path: &Path) -> Result<Self, DatagenError> {
+        let c: DatagenConfig = toml::from_str(text).map_err(|e| DatagenError::Invalid {
+            what: "datagen config",
+            message: e.message().to_string(),
+            path: path.to_path_buf(),
+        })?;
+        c.check().map_err(|message| DatagenError::Invalid {
+            what: "datagen config",
+            message,
+            path: path.to_path_buf(),
+        })?;
+        Ok(c)
+    }
+
+    fn check(&self) -> Result<(), String> {
+        let e = &self.episodes;
+        let prob = |v: f64, what: &str| {
+            if (0.0..=1.0).contains(&v) {
+                Ok(())
+            } else {
+                Err(format!("{what} = {v} must be a probability in [0, 1]"))
+            }
+        };
+        if self.name.is_empty() || self.name.contains(['/', '\\']) || self.name.starts_with('.') {
+            return Err(format!("name {:?} must be a plain file name", self.name));
+        }
+        if self.houses == 0 || self.shards_per_house == 0 || self.episodes_per_shard == 0 {
+            return Err("houses, shards_per_house and episodes_per_shard must be positive".into());
+        }
+        if self.row_group_episodes == 0 {
+            return Err("row_group_episodes must be positive".into());
+        }
+        if self.camera.width == 0
+            || self.camera.height == 0
+            || self.camera.width > 1024
+            || self.camera.height > 1024
+        {
+            return Err(format!(
+                "camera resolution {}x{} must be within 1..=1024",
+                self.camera.width, self.camera.height
+            ));
+        }
+        if e.j == 0 {
+            return Err("episodes.j must be positive".into());
+        }
+        if e.t == Some(0) {
+            return Err("episodes.t must be positive".into());
+        }
+        if !(0.0..1.0).contains(&e.noise) {
+            return Err(format!("episodes.noise = {} must be in [0, 1)", e.noise));
+        }
+        if e.buckets.is_empty() {
+            return Err("episodes.buckets must not be empty".into());
+        }
+        prob(e.homing, "episodes.homing")?;
+        prob(e.world_change, "episodes.world_change")?;
+        prob(
+            self.behaviour.random_action_rate,
+            "behaviour.random_action_rate",
+        )?;
+        if e.world_change > 0.0 && e.exec_rs.is_empty() {
+            return Err("episodes.exec_rs must not be empty when world_change > 0".into());
+        }
+        if e.exec_rs.iter().any(|r| !(0.0..=1.0).contains(r)) {
+            return Err("episodes.exec_rs must lie in [0, 1]".into());
+        }
+        Ok(())
+    }
+
+    /// Execution steps T.
+    pub fn steps(&self) -> u32 {
+        self.episodes
+            .t
+            .unwrap_or_else(|| rpf_sim::episode::default_steps(self.episodes.j))
+    }
+
+    /// The content-determining part of the config.
+    pub fn content(&self) -> ContentConfig<'_> {
+        ContentConfig {
+            seed: self.seed,
+            split: self.split,
+            episodes_per_shard: self.episodes_per_shard,
+            row_group_episodes: self.row_group_episodes,
+            camera: &self.camera,
+            episodes: &self.episodes,
+            behaviour: &self.behaviour,
+        }
+    }
+
+    /// blake3 of the whole resolved config (recorded in the manifest).
+    pub fn hash(&self) -> ContentHash {
+        rpf_core::canonical_hash("rpf datagen config v1", self).unwrap_or(ContentHash([0; 32]))
+    }
+
+    /// Number of shards.
+    pub fn shard_count(&self) -> u32 {
+        self.houses * self.shards_per_house
+    }
+}

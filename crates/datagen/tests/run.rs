@@ -1,0 +1,305 @@
+//! Making datasets: determinism, incrementality, verification, scale-out.
+
+use std::fs;
+use std::path::{Path, PathBuf};
+
+use rpf_datagen::config::DatagenConfig;
+use rpf_datagen::manifest::{DatasetManifest, ShardStatus, shard_path};
+use rpf_datagen::policy::Behaviour;
+use rpf_datagen::run::{self, RunOptions};
+use rpf_datagen::shard;
+
+fn tiny(root: &Path) -> DatagenConfig {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/datagen/tiny.toml");
+    let mut cfg = DatagenConfig::read(&path).unwrap();
+    cfg.scenes = root.join("scenes");
+    cfg
+}
+
+fn opts(root: &Path) -> RunOptions {
+    RunOptions {
+        datasets: root.join("datasets"),
+        manifests: root.join("manifests"),
+        ..RunOptions::default()
+    }
+}
+
+fn expert(cfg: &DatagenConfig) -> Behaviour<'static> {
+    Behaviour {
+        learned: None,
+        beta: 1.0,
+        random_action_rate: cfg.behaviour.random_action_rate,
+    }
+}
+
+fn make(cfg: &DatagenConfig, o: &RunOptions) -> run::RunReport {
+    run::run(cfg, &expert(cfg), o, &|_| {}).unwrap()
+}
+
+fn shard_files(o: &RunOptions, cfg: &DatagenConfig) -> Vec<(PathBuf, Vec<u8>)> {
+    let dir = o.dataset_dir(cfg).join("shards");
+    let mut v: Vec<_> = fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| {
+            let p = e.unwrap().path();
+            let b = fs::read(&p).unwrap();
+            (PathBuf::from(p.file_name().unwrap()), b)
+        })
+        .collect();
+    v.sort();
+    v
+}
+
+fn manifest(o: &RunOptions, cfg: &DatagenConfig) -> String {
+    fs::read_to_string(o.manifest_path(cfg)).unwrap()
+}
+
+#[test]
+fn runs_are_deterministic_across_repeats_and_thread_counts() {
+    let a = tempfile::tempdir().unwrap();
+    let b = tempfile::tempdir().unwrap();
+    let (ca, cb) = (tiny(a.path()), tiny(b.path()));
+    let (oa, ob) = (opts(a.path()), opts(b.path()));
+    let one = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
+    let two = rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .build()
+        .unwrap();
+    let ra = one.install(|| make(&ca, &oa));
+    let rb = two.install(|| make(&cb, &ob));
+    assert_eq!(ra.built.len(), 2);
+    assert_eq!(rb.built.len(), 2);
+    assert!(
+        shard_files(&oa, &ca) == shard_files(&ob, &cb),
+        "1 and 2 threads give the same bytes"
+    );
+    assert_eq!(manifest(&oa, &ca), manifest(&ob, &cb));
+    // A second run in the same place skips everything and rewrites the same manifest.
+    let before = manifest(&oa, &ca);
+    let again = make(&ca, &oa);
+    assert!(again.built.is_empty());
+    assert_eq!(again.skipped, vec![0, 1]);
+    assert_eq!(manifest(&oa, &ca), before);
+}
+
+#[test]
+fn episodes_hold_what_the_schema_promises() {
+    let t = tempfile::tempdir().unwrap();
+    let cfg = tiny(t.path());
+    let o = opts(t.path());
+    make(&cfg, &o);
+    let m = DatasetManifest::read(&o.manifest_path(&cfg)).unwrap();
+    assert_eq!(m.rows(), 8);
+    let mut tasks = std::collections::BTreeSet::new();
+    for e in &m.shards {
+        let rows = shard::read_all(&shard_path(&o.dataset_dir(&cfg), &e.key)).unwrap();
+        assert_eq!(rows.len() as u64, e.rows);
+        for r in rows {
+            let (j, steps) = (cfg.episodes.j as usize, cfg.steps() as usize);
+            assert_eq!(r.ref_len(), j);
+            assert_eq!(r.steps(), steps);
+            assert_eq!((r.width, r.height), (32, 32));
+            assert_eq!(r.scene_id, e.scenes[0].id);
+            assert_eq!(r.scene_hash, e.scenes[0].hash.to_hex());
+            // The roll-out starts at the episode's start.
+            let s = r.start_world;
+            assert!(
+                (f64::from(r.poses[0][0]) - s[0]).abs() < 1e-4
+                    && (f64::from(r.poses[0][1]) - s[1]).abs() < 1e-4
+            );
+            // Images are real renders, not blank.
+            let distinct: std::collections::BTreeSet<u8> = r.obs_images.iter().copied().collect();
+            assert!(distinct.len() > 20);
+            assert!(r.ref_poses[0] == [0.0, 0.0, 0.0]);
+            // Labels: the expert always has a good action on a reachable path.
+            assert!(r.good.iter().all(|&g| g != 0 && g < 16), "{:?}", r.good);
+            match r.task.as_str() {
+                "follow" => {
+                    assert!(!r.homing);
+                    assert_eq!(r.path_actions, r.ref_actions);
+                }
+                "home" => {
+                    assert!(r.homing);
+                    let mirror = |a: u8| match a {
+                        1 => 2,
+                        2 => 1,
+                        x => x,
+                    };
+                    let expect: Vec<u8> = r.ref_actions.iter().rev().map(|&a| mirror(a)).collect();
+                    assert_eq!(r.path_actions, expect);
+                    assert_eq!(r.path_poses[0], [0.0, 0.0, 0.0]);
+                }
+                other => panic!("task {other}"),
+            }
+            tasks.insert(r.task.clone());
+        }
+    }
+    assert_eq!(tasks.len(), 2, "the tiny config mixes following and homing");
+}
+
+#[test]
+fn editing_one_scene_rebuilds_only_its_shards() {
+    let t = tempfile::tempdir().unwrap();
+    let cfg = tiny(t.path());
+    let o = opts(t.path());
+    make(&cfg, &o);
+    let before = DatasetManifest::read(&o.manifest_path(&cfg)).unwrap();
+    // Change one texture byte of house 1.
+    let tex = cfg.scenes.join("train/train-0001/textures/wall_0.png");
+    let mut b = fs::read(&tex).unwrap();
+    let n = b.len();
+    b[n - 5] ^= 0x40;
+    fs::write(&tex, b).unwrap();
+    let untouched = shard_path(&o.dataset_dir(&cfg), &before.shards[0].key);
+    let mtime = fs::metadata(&untouched).unwrap().modified().unwrap();
+    let r = make(&cfg, &o);
+    assert_eq!(r.built, vec![1], "only house 1's shard is rebuilt");
+    assert_eq!(r.skipped, vec![0]);
+    assert_eq!(
+        r.stale.len(),
+        1,
+        "the old shard of house 1 is reported stale"
+    );
+    assert_eq!(fs::metadata(&untouched).unwrap().modified().unwrap(), mtime);
+    let after = DatasetManifest::read(&o.manifest_path(&cfg)).unwrap();
+    assert_eq!(after.shards[0], before.shards[0]);
+    assert_ne!(after.shards[1].key, before.shards[1].key);
+    // Pruning removes only the stale file.
+    let r = run::run(
+        &cfg,
+        &expert(&cfg),
+        &RunOptions {
+            prune: true,
+            ..o.clone()
+        },
+        &|_| {},
+    )
+    .unwrap();
+    assert_eq!(r.pruned.len(), 1);
+    assert!(!r.pruned[0].exists());
+    assert_eq!(shard_files(&o, &cfg).len(), 2);
+}
+
+#[test]
+fn a_flipped_byte_is_named_by_verify_and_repaired_by_a_rerun() {
+    let t = tempfile::tempdir().unwrap();
+    let cfg = tiny(t.path());
+    let o = opts(t.path());
+    make(&cfg, &o);
+    let m = DatasetManifest::read(&o.manifest_path(&cfg)).unwrap();
+    let dir = o.dataset_dir(&cfg);
+    assert!(run::verify(&m, &dir).is_empty());
+    let victim = shard_path(&dir, &m.shards[1].key);
+    let good = fs::read(&victim).unwrap();
+    let mut bad = good.clone();
+    bad[good.len() / 2] ^= 1;
+    fs::write(&victim, &bad).unwrap();
+    let failures = run::verify(&m, &dir);
+    assert_eq!(failures.len(), 1);
+    assert_eq!(failures[0].0.index, 1);
+    assert!(matches!(failures[0].1, ShardStatus::HashMismatch { .. }));
+    let r = make(&cfg, &o);
+    assert_eq!(r.built, vec![1]);
+    assert!(
+        fs::read(&victim).unwrap() == good,
+        "the rerun restores the exact bytes"
+    );
+    fs::remove_file(&victim).unwrap();
+    assert!(matches!(run::verify(&m, &dir)[0].1, ShardStatus::Missing));
+}
+
+#[test]
+fn an_interrupted_run_completes_to_the_same_manifest() {
+    let a = tempfile::tempdir().unwrap();
+    let b = tempfile::tempdir().unwrap();
+    let (ca, cb) = (tiny(a.path()), tiny(b.path()));
+    let (oa, ob) = (opts(a.path()), opts(b.path()));
+    make(&ca, &oa);
+    // A run killed after its first shard: shard 0 complete, a partial
+    // temporary file of shard 1, no manifest.
+    run::run(
+        &cb,
+        &expert(&cb),
+        &RunOptions {
+            shards: Some(0..1),
+            ..ob.clone()
+        },
+        &|_| {},
+    )
+    .unwrap();
+    assert!(!ob.manifest_path(&cb).exists());
+    let shards = ob.dataset_dir(&cb).join("shards");
+    fs::write(
+        shards.join(".partial.parquet.tmp-123-0"),
+        b"PAR1 half a shard",
+    )
+    .unwrap();
+    let r = make(&cb, &ob);
+    assert_eq!(r.skipped, vec![0]);
+    assert_eq!(r.built, vec![1]);
+    assert_eq!(manifest(&oa, &ca), manifest(&ob, &cb));
+}
+
+#[test]
+fn shards_made_by_separate_jobs_gather_into_the_full_manifest() {
+    let a = tempfile::tempdir().unwrap();
+    let b = tempfile::tempdir().unwrap();
+    let (ca, cb) = (tiny(a.path()), tiny(b.path()));
+    let (oa, ob) = (opts(a.path()), opts(b.path()));
+    make(&ca, &oa);
+    for range in [0..1, 1..2] {
+        run::run(
+            &cb,
+            &expert(&cb),
+            &RunOptions {
+                shards: Some(range),
+                ..ob.clone()
+            },
+            &|_| {},
+        )
+        .unwrap();
+    }
+    let m = run::gather(&cb, &expert(&cb), &ob).unwrap();
+    assert_eq!(m.shards.len(), 2);
+    assert_eq!(manifest(&oa, &ca), manifest(&ob, &cb));
+    // Gathering with a shard missing names it.
+    fs::remove_file(shard_path(&ob.dataset_dir(&cb), &m.shards[0].key)).unwrap();
+    let e = run::gather(&cb, &expert(&cb), &ob).unwrap_err().to_string();
+    assert!(
+        e.contains("1 shard(s) missing") && e.contains(&m.shards[0].key.to_hex()),
+        "{e}"
+    );
+}
+
+#[test]
+fn bad_configs_are_refused_with_the_file_name() {
+    let p = Path::new("configs/datagen/broken.toml");
+    let text = fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/datagen/tiny.toml"),
+    )
+    .unwrap();
+    let e = DatagenConfig::parse(&text.replace("homing = 0.5", "homing = 1.5"), p)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("episodes.homing = 1.5") && e.contains("broken.toml"),
+        "{e}"
+    );
+    let e = DatagenConfig::parse(&text.replace("houses = 2", "houses = 2\nhouse = 3"), p)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("unknown field") && e.contains("broken.toml"),
+        "{e}"
+    );
+    let e = DatagenConfig::parse(
+        &text.replace("buckets = [\"far\"]", "buckets = [\"wide\"]"),
+        p,
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("wide") && e.contains("broken.toml"), "{e}");
+}
