@@ -80,7 +80,7 @@ fn parse_range(s: &str) -> Result<Range<u32>, String> {
     Ok(a..b)
 }
 
-fn read_config(path: &PathBuf) -> Result<DatagenConfig> {
+fn read_config(path: &std::path::Path) -> Result<DatagenConfig> {
     DatagenConfig::read(path).with_context(|| format!("reading datagen config {}", path.display()))
 }
 

@@ -227,23 +227,21 @@ pub fn make_episode<'a>(
         .world(plan.exec_r)
         .ok_or_else(|| scene_err(format!("no world for r = {}", plan.exec_r)))?;
     let key = (plan.task as u8, plan.bucket as u8, r_key(plan.exec_r));
-    if !cache.samplers.contains_key(&key) {
-        let ec = EpisodeConfig {
-            task: plan.task,
-            j: cfg.episodes.j,
-            t: cfg.steps(),
-            bucket: plan.bucket,
-            demo_r,
-            exec_r: plan.exec_r,
-            noise: cfg.episodes.noise,
-        };
-        let s = Sampler::new(demo, exec, ec).map_err(|e| scene_err(e.to_string()))?;
-        cache.samplers.insert(key, s);
-    }
-    let sampler = cache
-        .samplers
-        .get_mut(&key)
-        .ok_or_else(|| scene_err("sampler cache".into()))?;
+    let sampler = match cache.samplers.entry(key) {
+        std::collections::btree_map::Entry::Occupied(o) => o.into_mut(),
+        std::collections::btree_map::Entry::Vacant(v) => {
+            let ec = EpisodeConfig {
+                task: plan.task,
+                j: cfg.episodes.j,
+                t: cfg.steps(),
+                bucket: plan.bucket,
+                demo_r,
+                exec_r: plan.exec_r,
+                noise: cfg.episodes.noise,
+            };
+            v.insert(Sampler::new(demo, exec, ec).map_err(|e| scene_err(e.to_string()))?)
+        }
+    };
     let (ep, _) = sampler
         .sample(plan.seed)
         .map_err(|e| scene_err(e.to_string()))?;

@@ -10,7 +10,7 @@ fn record(i: u64, j: usize, t: usize) -> EpisodeRecord {
         episode: i,
         scene_id: format!("train-{i:04}"),
         scene_hash: format!("{:064x}", i + 1),
-        task: if i % 2 == 0 {
+        task: if i.is_multiple_of(2) {
             "follow".into()
         } else {
             "home".into()
@@ -27,7 +27,7 @@ fn record(i: u64, j: usize, t: usize) -> EpisodeRecord {
         ref_images: (0..j * img).map(byte).collect(),
         path_actions: (0..j).map(|k| ((k + 1) % 4) as u8).collect(),
         path_poses: (0..j).map(|k| [k as f32, 1.0, -0.5]).collect(),
-        homing: i % 2 == 1,
+        homing: !i.is_multiple_of(2),
         walk_start: [1.0, 2.0, 3.0],
         start_world: [4.25, 5.5, -1.0],
         goal_world: [7.0, 8.125, 0.0],
