@@ -9,9 +9,9 @@ TRAIN_HOUSES ?= 8
 VAL_HOUSES ?= 2
 TEST_HOUSES ?= 4
 
-.PHONY: all build scenes test lint fmt bench clean-data
+.PHONY: all build scenes datagen paper-data test lint fmt bench clean-data
 
-all: scenes
+all: scenes datagen
 
 build:
 	$(CARGO) build --release --locked -p rpf
@@ -22,6 +22,16 @@ scenes: build
 	$(RPF) scenes generate --split train --count $(TRAIN_HOUSES) --out $(SCENES)
 	$(RPF) scenes generate --split val --count $(VAL_HOUSES) --out $(SCENES)
 	$(RPF) scenes generate --split test --count $(TEST_HOUSES) --out $(SCENES)
+
+# Training and validation data (generates missing houses of the config's split).
+datagen: scenes
+	$(RPF) datagen --config configs/datagen/default.toml
+	$(RPF) datagen --config configs/datagen/default-val.toml
+
+# Full-scale data (see configs/datagen/paper*.toml).
+paper-data: build
+	$(RPF) datagen --config configs/datagen/paper.toml
+	$(RPF) datagen --config configs/datagen/paper-val.toml
 
 test:
 	$(CARGO) test --workspace --release --locked
@@ -36,6 +46,8 @@ fmt:
 bench: build
 	$(RPF) bench generate
 	$(RPF) bench render
+	$(RPF) bench expert
+	$(RPF) bench datagen
 
 clean-data:
-	rm -rf datasets/scenes
+	rm -rf datasets/scenes datasets/default datasets/default-val
