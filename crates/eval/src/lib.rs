@@ -1,1 +1,9 @@
-//! rpf eval stage.
+//! Evaluation for rpf: frozen episode manifests replayed by any policy, the
+//! paper's baselines, metrics with bootstrap confidence intervals, and
+//! reports (tables, plots, trajectory pictures).
+
+pub mod error;
+pub mod policy;
+
+pub use error::EvalError;
+pub use policy::{Actor, EpisodeContext, EvalPolicy, Memory, StepObs, WorldView};
