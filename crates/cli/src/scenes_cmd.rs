@@ -26,6 +26,9 @@ enum ScenesCommand {
         /// Index of the first house.
         #[arg(long, default_value_t = 0)]
         start: u32,
+        /// Size class: standard (3-8 rooms) or large (8-12 rooms).
+        #[arg(long, default_value = "standard", value_parser = parse_size)]
+        size: house::HouseSize,
         /// Root directory of generated scenes.
         #[arg(long, default_value = "datasets/scenes")]
         out: PathBuf,
@@ -127,6 +130,16 @@ fn parse_split(s: &str) -> Result<Split, String> {
     s.parse()
 }
 
+fn parse_size(s: &str) -> Result<house::HouseSize, String> {
+    match s {
+        "standard" => Ok(house::HouseSize::Standard),
+        "large" => Ok(house::HouseSize::Large),
+        _ => Err(format!(
+            "unknown house size {s:?} (expected standard or large)"
+        )),
+    }
+}
+
 fn parse_pose(s: &str) -> Result<rpf_core::Pose, String> {
     let v: Vec<f64> = s
         .split(',')
@@ -159,14 +172,18 @@ pub fn run(args: ScenesArgs) -> Result<()> {
             split,
             count,
             start,
+            size,
             out,
         } => {
             let Some(end) = start.checked_add(count) else {
                 bail!("--start {start} + --count {count} overflows");
             };
             let bar = progress_bar(u64::from(count), &format!("houses ({split})"));
-            let outcomes = house::generate_split(&out, split, start..end, &|| bar.inc(1))
-                .with_context(|| format!("generating {split} houses under {}", out.display()))?;
+            let outcomes =
+                house::generate_split_sized(&out, split, size, start..end, &|| bar.inc(1))
+                    .with_context(|| {
+                        format!("generating {split} houses under {}", out.display())
+                    })?;
             bar.finish_and_clear();
             let written = outcomes
                 .iter()

@@ -6,9 +6,7 @@ use std::collections::BTreeMap;
 use rpf_core::{Pose, Stream};
 use rpf_scenes::{Camera, Frame, Renderer, Scene};
 use rpf_sim::action::Action;
-use rpf_sim::episode::{
-    ClearanceBucket, Episode, EpisodeConfig, Sampler, Task, homing_actions, homing_poses,
-};
+use rpf_sim::episode::{ClearanceBucket, Episode, EpisodeConfig, Sampler, Task};
 use rpf_sim::rollout::Simulator;
 use rpf_sim::world::World;
 
@@ -144,35 +142,8 @@ pub fn memory_record(
     camera: &Camera,
     frame: &mut Frame,
 ) -> EpisodeRecord {
-    let j = ep.reference.actions.len();
-    let p0 = ep.reference.poses[0];
-    let views = &ep.reference.poses[..j];
-    let ref_images = render_views(renderer, camera, views, frame);
-    let ref_poses: Vec<[f32; 3]> = views.iter().map(|p| fix_pose(p.relative_to(&p0))).collect();
-    let (path_actions, path_poses, homing, walk_start) = match ep.task {
-        Task::Follow => (
-            ep.reference.actions.iter().map(|a| a.code()).collect(),
-            ref_poses.clone(),
-            false,
-            [0.0; 3],
-        ),
-        Task::Home => {
-            let hp = homing_poses(&ep.reference.poses);
-            let s = hp[0];
-            (
-                homing_actions(&ep.reference.actions)
-                    .iter()
-                    .map(|a| a.code())
-                    .collect(),
-                hp[..j]
-                    .iter()
-                    .map(|p| fix_pose(p.relative_to(&s)))
-                    .collect(),
-                true,
-                fix_pose(s.relative_to(&p0)),
-            )
-        }
-    };
+    let m = ep.memory_spec();
+    let codes = |a: &[Action]| a.iter().map(|a| a.code()).collect::<Vec<u8>>();
     EpisodeRecord {
         episode: 0,
         scene_id: ep.scene_id.clone(),
@@ -185,13 +156,13 @@ pub fn memory_record(
         bucket: ep.bucket as u8,
         height: camera.height as u16,
         width: camera.width as u16,
-        ref_actions: ep.reference.actions.iter().map(|a| a.code()).collect(),
-        ref_poses,
-        ref_images,
-        path_actions,
-        path_poses,
-        homing,
-        walk_start,
+        ref_actions: codes(&m.ref_actions),
+        ref_poses: m.ref_poses.iter().copied().map(fix_pose).collect(),
+        ref_images: render_views(renderer, camera, &m.view_poses, frame),
+        path_actions: codes(&m.path_actions),
+        path_poses: m.path_poses.iter().copied().map(fix_pose).collect(),
+        homing: m.homing,
+        walk_start: fix_pose(m.walk_start),
         start_world: [ep.start.x, ep.start.y, ep.start.theta],
         goal_world: [ep.goal.x, ep.goal.y, ep.goal.theta],
         obs_images: Vec::new(),

@@ -112,6 +112,24 @@ pub struct SpawnRegion {
     pub max: [f64; 2],
 }
 
+/// Size class of a procedurally generated house.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum HouseSize {
+    /// 3-8 rooms of 11-22 m^2.
+    #[default]
+    Standard,
+    /// 8-12 rooms of 14-24 m^2 (long paths for the path-length sweep).
+    Large,
+}
+
+impl HouseSize {
+    /// Is this the default size?
+    pub fn is_standard(&self) -> bool {
+        *self == HouseSize::Standard
+    }
+}
+
 /// How a procedurally generated scene was made, so that a fresh clone can
 /// regenerate it from the seed and check it against a recorded hash.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -122,6 +140,9 @@ pub struct GeneratorInfo {
     pub version: u32,
     /// Seed of the house.
     pub seed: u64,
+    /// Size class (omitted for standard houses).
+    #[serde(default, skip_serializing_if = "HouseSize::is_standard")]
+    pub size: HouseSize,
 }
 
 /// The `scene.toml` sidecar.

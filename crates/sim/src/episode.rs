@@ -213,6 +213,26 @@ pub fn homing_poses(poses: &[Pose]) -> Vec<Pose> {
         .collect()
 }
 
+/// The memory of an episode without its images (see
+/// [`Episode::memory_spec`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct MemorySpec {
+    /// World poses of the J memory images.
+    pub view_poses: Vec<Pose>,
+    /// The same poses relative to the reference start.
+    pub ref_poses: Vec<Pose>,
+    /// Reference actions.
+    pub ref_actions: Vec<Action>,
+    /// Actions of the path to walk.
+    pub path_actions: Vec<Action>,
+    /// Poses of the path to walk relative to the walked start.
+    pub path_poses: Vec<Pose>,
+    /// The memory's viewpoints differ from the walked path (homing).
+    pub homing: bool,
+    /// The walked start in the reference start frame (zero for following).
+    pub walk_start: Pose,
+}
+
 /// One episode: everything needed to replay it, frozen in manifests.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Episode {
@@ -275,6 +295,45 @@ impl Episode {
         match self.task {
             Task::Follow => self.reference.poses.clone(),
             Task::Home => homing_poses(&self.reference.poses),
+        }
+    }
+
+    /// What a policy's memory holds for this episode, without images:
+    /// the J view poses (world frame) at which the memory images are taken
+    /// (reference poses p_0..p_{J-1}, the view before each reference action,
+    /// for both tasks: homing memories hold the forward-walk views), those
+    /// poses relative to the reference start, the actions and poses
+    /// (relative to the walked start) of the path to walk, and for homing
+    /// the walked start in the reference start frame.
+    pub fn memory_spec(&self) -> MemorySpec {
+        let j = self.reference.actions.len();
+        let p0 = self.reference.poses[0];
+        let view_poses: Vec<Pose> = self.reference.poses[..j].to_vec();
+        let ref_poses: Vec<Pose> = view_poses.iter().map(|p| p.relative_to(&p0)).collect();
+        let ref_actions: Vec<Action> = self.reference.actions.clone();
+        match self.task {
+            Task::Follow => MemorySpec {
+                view_poses,
+                path_poses: ref_poses.clone(),
+                ref_poses,
+                path_actions: ref_actions.clone(),
+                ref_actions,
+                homing: false,
+                walk_start: Pose::default(),
+            },
+            Task::Home => {
+                let hp = homing_poses(&self.reference.poses);
+                let s = hp[0];
+                MemorySpec {
+                    view_poses,
+                    ref_poses,
+                    path_actions: homing_actions(&ref_actions),
+                    ref_actions,
+                    path_poses: hp[..j].iter().map(|p| p.relative_to(&s)).collect(),
+                    homing: true,
+                    walk_start: s.relative_to(&p0),
+                }
+            }
         }
     }
 

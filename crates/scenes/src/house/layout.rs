@@ -95,8 +95,10 @@ pub(crate) struct Layout {
 impl Layout {
     /// Random layout with `n_rooms` rooms (fewer if the rectangle cannot be
     /// split further), or None if the doors cannot connect every room.
-    pub fn random(rng: &mut Stream, n_rooms: usize) -> Option<Layout> {
-        let area: f64 = (0..n_rooms).map(|_| rng.range(11.0, 22.0)).sum();
+    pub fn random(rng: &mut Stream, n_rooms: usize, room_area: (f64, f64)) -> Option<Layout> {
+        let area: f64 = (0..n_rooms)
+            .map(|_| rng.range(room_area.0, room_area.1))
+            .sum();
         let aspect = rng.range(1.0, 1.7);
         let mut width = (area * aspect).sqrt();
         let mut depth = area / width;

@@ -23,6 +23,7 @@ use std::path::Path;
 use rpf_core::Stream;
 
 use crate::error::SceneError;
+pub use crate::format::HouseSize;
 use crate::format::{
     self, GeneratorInfo, SceneFiles, SceneMeta, SpawnRegion, Split, Units, UpAxis,
 };
@@ -40,45 +41,86 @@ pub const GENERATOR_VERSION: u32 = 1;
 /// World variants checked for connectivity when a house is generated.
 pub const CHECKED_VARIANTS: [f64; 7] = [0.0, 0.1, 0.3, 0.5, 0.7, 0.9, 1.0];
 
-/// The seed of house `index` of a split. Seeds of different splits come
-/// from disjoint ranges (train: index, val: 2^32 + index, test: 2 * 2^32 +
-/// index, other: 3 * 2^32 + index).
+/// The seed of house `index` of a split. Seeds of different splits and
+/// sizes come from disjoint ranges: standard train, val, test, other houses
+/// use k * 2^32 + index for k = 0, 1, 2, 3; large houses k = 4, 5, 6, 7.
 pub fn house_seed(split: Split, index: u32) -> u64 {
+    house_seed_sized(split, index, HouseSize::Standard)
+}
+
+/// [`house_seed`] for a size class.
+pub fn house_seed_sized(split: Split, index: u32, size: HouseSize) -> u64 {
     let base: u64 = match split {
         Split::Train => 0,
         Split::Val => 1,
         Split::Test => 2,
         Split::Other => 3,
-    };
+    } + if size == HouseSize::Large { 4 } else { 0 };
     (base << 32) | u64::from(index)
 }
 
 /// The id of house `index` of a split, e.g. `train-0003`.
 pub fn house_id(split: Split, index: u32) -> String {
-    format!("{}-{index:04}", split.as_str())
+    house_id_sized(split, index, HouseSize::Standard)
+}
+
+/// [`house_id`] for a size class: large houses are `test-large-0003`.
+pub fn house_id_sized(split: Split, index: u32, size: HouseSize) -> String {
+    match size {
+        HouseSize::Standard => format!("{}-{index:04}", split.as_str()),
+        HouseSize::Large => format!("{}-large-{index:04}", split.as_str()),
+    }
 }
 
 /// Generate house `index` of `split` in memory.
 pub fn generate_house(split: Split, index: u32) -> Result<SceneFiles, SceneError> {
-    generate_house_with_seed(&house_id(split, index), split, house_seed(split, index))
+    generate_house_sized(split, index, HouseSize::Standard)
 }
 
-/// Generate a house with an explicit id and seed.
+/// Generate house `index` of `split` and size class `size` in memory.
+pub fn generate_house_sized(
+    split: Split,
+    index: u32,
+    size: HouseSize,
+) -> Result<SceneFiles, SceneError> {
+    generate_house_with(
+        &house_id_sized(split, index, size),
+        split,
+        house_seed_sized(split, index, size),
+        size,
+    )
+}
+
+/// Generate a standard house with an explicit id and seed.
 pub fn generate_house_with_seed(
     id: &str,
     split: Split,
     seed: u64,
 ) -> Result<SceneFiles, SceneError> {
-    let root = Stream::derive("rpf-house", &[u64::from(GENERATOR_VERSION), seed]);
+    generate_house_with(id, split, seed, HouseSize::Standard)
+}
+
+/// Generate a house with an explicit id, seed and size class.
+pub fn generate_house_with(
+    id: &str,
+    split: Split,
+    seed: u64,
+    size: HouseSize,
+) -> Result<SceneFiles, SceneError> {
+    let (label, rooms_lo, rooms_hi, area) = match size {
+        HouseSize::Standard => ("rpf-house", 3, 8, (11.0, 22.0)),
+        HouseSize::Large => ("rpf-house large", 8, 12, (14.0, 24.0)),
+    };
+    let root = Stream::derive(label, &[u64::from(GENERATOR_VERSION), seed]);
     let mut last_error = String::new();
     for attempt in 0..12u64 {
         let mut rng = root.child("attempt", &[attempt]);
-        let n_rooms = rng.int_in(3, 8) as usize;
-        let Some(layout) = Layout::random(&mut rng, n_rooms) else {
+        let n_rooms = rng.int_in(rooms_lo, rooms_hi) as usize;
+        let Some(layout) = Layout::random(&mut rng, n_rooms, area) else {
             last_error = "rooms could not all be connected by doors".into();
             continue;
         };
-        let files = assemble(id, split, seed, &layout, &mut rng);
+        let files = assemble(id, split, seed, size, &layout, &mut rng);
         match check_house(&files) {
             Ok(()) => return Ok(files),
             Err(e) => last_error = e,
@@ -218,7 +260,14 @@ fn palette(b: &mut ObjBuilder, tex: &mut Textures, rng: &mut Stream) -> Palette 
     }
 }
 
-fn assemble(id: &str, split: Split, seed: u64, layout: &Layout, rng: &mut Stream) -> SceneFiles {
+fn assemble(
+    id: &str,
+    split: Split,
+    seed: u64,
+    size: HouseSize,
+    layout: &Layout,
+    rng: &mut Stream,
+) -> SceneFiles {
     let mut b = ObjBuilder::default();
     let mut tex = Textures {
         files: BTreeMap::new(),
@@ -539,6 +588,7 @@ fn assemble(id: &str, split: Split, seed: u64, layout: &Layout, rng: &mut Stream
             name: GENERATOR_NAME.into(),
             version: GENERATOR_VERSION,
             seed,
+            size,
         }),
     };
     let mut files = tex.files;
@@ -582,7 +632,18 @@ impl GenOutcome {
 
 /// Directory of a generated house: `<root>/<split>/<id>`.
 pub fn house_dir(root: &Path, split: Split, index: u32) -> std::path::PathBuf {
-    root.join(split.as_str()).join(house_id(split, index))
+    house_dir_sized(root, split, index, HouseSize::Standard)
+}
+
+/// [`house_dir`] for a size class.
+pub fn house_dir_sized(
+    root: &Path,
+    split: Split,
+    index: u32,
+    size: HouseSize,
+) -> std::path::PathBuf {
+    root.join(split.as_str())
+        .join(house_id_sized(split, index, size))
 }
 
 /// Generate houses `indices` of `split` under `root/<split>/<id>/`, in
@@ -595,14 +656,25 @@ pub fn generate_split(
     indices: std::ops::Range<u32>,
     progress: &(dyn Fn() + Sync),
 ) -> Result<Vec<GenOutcome>, SceneError> {
+    generate_split_sized(root, split, HouseSize::Standard, indices, progress)
+}
+
+/// [`generate_split`] for a size class.
+pub fn generate_split_sized(
+    root: &Path,
+    split: Split,
+    size: HouseSize,
+    indices: std::ops::Range<u32>,
+    progress: &(dyn Fn() + Sync),
+) -> Result<Vec<GenOutcome>, SceneError> {
     use rayon::prelude::*;
     let all: Vec<u32> = indices.collect();
     all.par_iter()
         .map(|&i| {
-            let files = generate_house(split, i)?;
+            let files = generate_house_sized(split, i, size)?;
             let hash = files.content_hash();
-            let dir = house_dir(root, split, i);
-            let id = house_id(split, i);
+            let dir = house_dir_sized(root, split, i, size);
+            let id = house_id_sized(split, i, size);
             let same = dir.is_dir() && format::content_hash(&dir).ok() == Some(hash);
             let out = if same {
                 GenOutcome::Unchanged { id, hash }

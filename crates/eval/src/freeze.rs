@@ -1,0 +1,245 @@
+//! Evaluation suites and freezing them into manifests.
+//!
+//! Every suite samples its episodes on held-out test houses with the
+//! simulator's episode sampler, from seeds derived from the suite name, so
+//! `rpf eval freeze` is deterministic; the manifests are then committed and
+//! replayed, never re-sampled.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use rpf_core::Stream;
+use rpf_scenes::house::{self, HouseSize};
+use rpf_scenes::{Camera, Scene, Split, format};
+use rpf_sim::episode::{ClearanceBucket, EpisodeConfig, Sampler, Task, default_steps};
+use rpf_sim::world::World;
+
+use crate::error::EvalError;
+use crate::manifest::{Axis, EVAL_FORMAT, EvalEpisode, EvalManifest, SceneEntry, Setting};
+
+/// Base reference length.
+pub const BASE_J: u32 = 30;
+/// Base actuation noise.
+pub const BASE_NOISE: f64 = 0.2;
+
+/// A suite: which settings, how many episodes, on which houses.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SuiteSpec {
+    /// Name (also the manifest's file stem).
+    pub name: &'static str,
+    /// What it measures.
+    pub description: &'static str,
+    /// Settings: (task, axis, value).
+    pub settings: Vec<(Task, Axis, f64)>,
+    /// Episodes per setting.
+    pub episodes: usize,
+    /// Test houses used (indices 0..houses of the test split).
+    pub houses: u32,
+    /// Size class of the houses.
+    pub size: HouseSize,
+}
+
+fn sweep(task: Task, axis: Axis, values: &[f64]) -> Vec<(Task, Axis, f64)> {
+    values.iter().map(|&v| (task, axis, v)).collect()
+}
+
+/// Every suite of the paper's evaluation, plus `tiny` for tests.
+pub fn suites() -> Vec<SuiteSpec> {
+    let noise = [0.0, 0.1, 0.2, 0.3, 0.4, 0.5];
+    vec![
+        SuiteSpec {
+            name: "tiny",
+            description: "A handful of episodes on two test houses for tests: following without and with noise, and homing.",
+            settings: vec![
+                (Task::Follow, Axis::Noise, 0.0),
+                (Task::Follow, Axis::Noise, 0.2),
+                (Task::Home, Axis::Noise, 0.2),
+            ],
+            episodes: 4,
+            houses: 2,
+            size: HouseSize::Standard,
+        },
+        SuiteSpec {
+            name: "base-follow",
+            description: "Base setting, following: n = 0.2, J = 30, T = 40, references far from obstacles, unchanged world.",
+            settings: vec![(Task::Follow, Axis::Base, 0.0)],
+            episodes: 500,
+            houses: 10,
+            size: HouseSize::Standard,
+        },
+        SuiteSpec {
+            name: "base-home",
+            description: "Base setting, homing: n = 0.2, J = 30, T = 40, references far from obstacles, unchanged world.",
+            settings: vec![(Task::Home, Axis::Base, 0.0)],
+            episodes: 500,
+            houses: 10,
+            size: HouseSize::Standard,
+        },
+        SuiteSpec {
+            name: "noise-follow",
+            description: "Following under actuation noise n = 0 .. 0.5 (policies trained at 0.2).",
+            settings: sweep(Task::Follow, Axis::Noise, &noise),
+            episodes: 100,
+            houses: 10,
+            size: HouseSize::Standard,
+        },
+        SuiteSpec {
+            name: "noise-home",
+            description: "Homing under actuation noise n = 0 .. 0.5.",
+            settings: sweep(Task::Home, Axis::Noise, &noise),
+            episodes: 100,
+            houses: 10,
+            size: HouseSize::Standard,
+        },
+        SuiteSpec {
+            name: "obstacle-follow",
+            description: "Following references that pass closer to obstacles: minimum clearance far (>= 0.4 m), mid, near, close (0.15 - 0.2 m).",
+            settings: sweep(Task::Follow, Axis::ObstacleDistance, &[0.0, 1.0, 2.0, 3.0]),
+            episodes: 100,
+            houses: 10,
+            size: HouseSize::Standard,
+        },
+        SuiteSpec {
+            name: "length-follow",
+            description: "Following longer references: J = 30, 60, 90 (T = 40, 80, 120) on large test houses.",
+            settings: sweep(Task::Follow, Axis::PathLength, &[1.0, 2.0, 3.0]),
+            episodes: 100,
+            houses: 8,
+            size: HouseSize::Large,
+        },
+        SuiteSpec {
+            name: "world-change",
+            description: "Following in a changed world: demonstrations at r = 0.5, execution at r = 0.1 .. 0.9 (furniture removed or added).",
+            settings: sweep(Task::Follow, Axis::WorldChange, &[0.1, 0.3, 0.5, 0.7, 0.9]),
+            episodes: 100,
+            houses: 10,
+            size: HouseSize::Standard,
+        },
+    ]
+}
+
+/// Find a suite by name.
+pub fn suite(name: &str) -> Option<SuiteSpec> {
+    suites().into_iter().find(|s| s.name == name)
+}
+
+fn setting_label(axis: Axis, v: f64) -> String {
+    match axis {
+        Axis::Base => "base".into(),
+        Axis::Noise => format!("n={v}"),
+        Axis::ObstacleDistance => ["far", "mid", "near", "close"][(v as usize).min(3)].into(),
+        Axis::PathLength => format!("{v}x"),
+        Axis::WorldChange => format!("r={v}"),
+    }
+}
+
+fn episode_config(task: Task, axis: Axis, v: f64) -> EpisodeConfig {
+    let mut c = EpisodeConfig::base(task);
+    c.noise = BASE_NOISE;
+    c.j = BASE_J;
+    c.t = default_steps(BASE_J);
+    match axis {
+        Axis::Base => {}
+        Axis::Noise => c.noise = v,
+        Axis::ObstacleDistance => {
+            c.bucket = [ClearanceBucket::Far, ClearanceBucket::Mid, ClearanceBucket::Near, ClearanceBucket::Close][(v as usize).min(3)]
+        }
+        Axis::PathLength => {
+            c.j = (f64::from(BASE_J) * v).round() as u32;
+            c.t = default_steps(c.j);
+        }
+        Axis::WorldChange => c.exec_r = v,
+    }
+    c
+}
+
+/// Freeze a suite: generate (or load) its houses under `scenes_root` and
+/// sample its episodes. Deterministic.
+pub fn freeze(spec: &SuiteSpec, scenes_root: &Path, camera: &Camera) -> Result<EvalManifest, EvalError> {
+    house::generate_split_sized(scenes_root, Split::Test, spec.size, 0..spec.houses, &|| {})?;
+    let mut scenes: Vec<Scene> = Vec::new();
+    for i in 0..spec.houses {
+        let dir = house::house_dir_sized(scenes_root, Split::Test, i, spec.size);
+        scenes.push(rpf_scenes::load_scene(&dir)?);
+    }
+    let mut worlds: BTreeMap<(usize, u32), World> = BTreeMap::new();
+    let rkey = |r: f64| (r * 1000.0).round() as u32;
+    for (h, s) in scenes.iter().enumerate() {
+        let mut rs = vec![0.5];
+        for &(_, axis, v) in &spec.settings {
+            if axis == Axis::WorldChange {
+                rs.push(v);
+            }
+        }
+        for r in rs {
+            worlds.entry((h, rkey(r))).or_insert_with(|| World::build(s, r));
+        }
+    }
+    let name_seed = u64::from_le_bytes(rpf_core::ContentHash::of_bytes(spec.name.as_bytes()).0[..8].try_into().unwrap_or([0; 8]));
+    let mut settings = Vec::new();
+    let mut episodes = Vec::new();
+    for (si, &(task, axis, v)) in spec.settings.iter().enumerate() {
+        settings.push(Setting {
+            label: setting_label(axis, v),
+            task,
+            axis,
+            value: v,
+        });
+        let cfg = episode_config(task, axis, v);
+        let mut samplers: BTreeMap<usize, Sampler<'_>> = BTreeMap::new();
+        let mut k = 0usize;
+        let mut attempts = 0usize;
+        while episodes.iter().filter(|e: &&EvalEpisode| e.setting == si).count() < spec.episodes {
+            attempts += 1;
+            if attempts > spec.episodes * 20 + 100 {
+                return Err(EvalError::Policy {
+                    policy: "freeze".into(),
+                    message: format!(
+                        "suite {}: setting {} cannot be sampled on {} test houses",
+                        spec.name,
+                        setting_label(axis, v),
+                        spec.houses
+                    ),
+                });
+            }
+            let h = (k + attempts - 1) % scenes.len();
+            let seed = Stream::derive("rpf-eval freeze v1", &[name_seed, si as u64, attempts as u64]).next_u64();
+            if let std::collections::btree_map::Entry::Vacant(e) = samplers.entry(h) {
+                let demo = &worlds[&(h, rkey(cfg.demo_r))];
+                let exec = &worlds[&(h, rkey(cfg.exec_r))];
+                e.insert(Sampler::new(demo, exec, cfg)?);
+            }
+            let sampler = samplers.get_mut(&h).ok_or_else(|| EvalError::Policy {
+                policy: "freeze".into(),
+                message: "sampler".into(),
+            })?;
+            match sampler.sample(seed) {
+                Ok((ep, _)) => {
+                    episodes.push(EvalEpisode { setting: si, episode: ep });
+                    k += 1;
+                }
+                Err(rpf_sim::error::SimError::SamplingFailed { .. }) => {}
+                Err(e) => return Err(e.into()),
+            }
+        }
+    }
+    let scenes = scenes
+        .iter()
+        .map(|s| SceneEntry {
+            id: s.meta.id.clone(),
+            split: s.meta.split,
+            hash: s.content_hash,
+            generator: s.meta.generator.clone(),
+        })
+        .collect();
+    let _ = format::FORMAT_VERSION;
+    Ok(EvalManifest {
+        format: EVAL_FORMAT,
+        name: spec.name.to_string(),
+        description: spec.description.to_string(),
+        camera: camera.clone(),
+        scenes,
+        settings,
+        episodes,
+    })
+}
