@@ -3,6 +3,7 @@
 
 mod datagen_cmd;
 mod episode_cmd;
+mod eval_cmd;
 mod scenes_cmd;
 
 use anyhow::Result;
@@ -25,6 +26,8 @@ enum Command {
     Scenes(scenes_cmd::ScenesArgs),
     /// Training data: rollouts into content-addressed Parquet shards.
     Datagen(datagen_cmd::DatagenArgs),
+    /// Evaluation: frozen manifests, policies, results and reports.
+    Eval(eval_cmd::EvalArgs),
     /// Benchmarks that print throughput figures.
     Bench(scenes_cmd::BenchArgs),
 }
@@ -47,6 +50,7 @@ fn main() -> Result<()> {
     match cli.command {
         Command::Scenes(a) => scenes_cmd::run(a),
         Command::Datagen(a) => datagen_cmd::run(a),
+        Command::Eval(a) => eval_cmd::run(a),
         Command::Bench(a) => scenes_cmd::bench(a),
     }
 }

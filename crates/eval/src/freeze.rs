@@ -142,7 +142,12 @@ fn episode_config(task: Task, axis: Axis, v: f64) -> EpisodeConfig {
         Axis::Base => {}
         Axis::Noise => c.noise = v,
         Axis::ObstacleDistance => {
-            c.bucket = [ClearanceBucket::Far, ClearanceBucket::Mid, ClearanceBucket::Near, ClearanceBucket::Close][(v as usize).min(3)]
+            c.bucket = [
+                ClearanceBucket::Far,
+                ClearanceBucket::Mid,
+                ClearanceBucket::Near,
+                ClearanceBucket::Close,
+            ][(v as usize).min(3)]
         }
         Axis::PathLength => {
             c.j = (f64::from(BASE_J) * v).round() as u32;
@@ -155,7 +160,11 @@ fn episode_config(task: Task, axis: Axis, v: f64) -> EpisodeConfig {
 
 /// Freeze a suite: generate (or load) its houses under `scenes_root` and
 /// sample its episodes. Deterministic.
-pub fn freeze(spec: &SuiteSpec, scenes_root: &Path, camera: &Camera) -> Result<EvalManifest, EvalError> {
+pub fn freeze(
+    spec: &SuiteSpec,
+    scenes_root: &Path,
+    camera: &Camera,
+) -> Result<EvalManifest, EvalError> {
     house::generate_split_sized(scenes_root, Split::Test, spec.size, 0..spec.houses, &|| {})?;
     let mut scenes: Vec<Scene> = Vec::new();
     for i in 0..spec.houses {
@@ -172,10 +181,16 @@ pub fn freeze(spec: &SuiteSpec, scenes_root: &Path, camera: &Camera) -> Result<E
             }
         }
         for r in rs {
-            worlds.entry((h, rkey(r))).or_insert_with(|| World::build(s, r));
+            worlds
+                .entry((h, rkey(r)))
+                .or_insert_with(|| World::build(s, r));
         }
     }
-    let name_seed = u64::from_le_bytes(rpf_core::ContentHash::of_bytes(spec.name.as_bytes()).0[..8].try_into().unwrap_or([0; 8]));
+    let name_seed = u64::from_le_bytes(
+        rpf_core::ContentHash::of_bytes(spec.name.as_bytes()).0[..8]
+            .try_into()
+            .unwrap_or([0; 8]),
+    );
     let mut settings = Vec::new();
     let mut episodes = Vec::new();
     for (si, &(task, axis, v)) in spec.settings.iter().enumerate() {
@@ -187,9 +202,13 @@ pub fn freeze(spec: &SuiteSpec, scenes_root: &Path, camera: &Camera) -> Result<E
         });
         let cfg = episode_config(task, axis, v);
         let mut samplers: BTreeMap<usize, Sampler<'_>> = BTreeMap::new();
-        let mut k = 0usize;
         let mut attempts = 0usize;
-        while episodes.iter().filter(|e: &&EvalEpisode| e.setting == si).count() < spec.episodes {
+        while episodes
+            .iter()
+            .filter(|e: &&EvalEpisode| e.setting == si)
+            .count()
+            < spec.episodes
+        {
             attempts += 1;
             if attempts > spec.episodes * 20 + 100 {
                 return Err(EvalError::Policy {
@@ -202,8 +221,12 @@ pub fn freeze(spec: &SuiteSpec, scenes_root: &Path, camera: &Camera) -> Result<E
                     ),
                 });
             }
-            let h = (k + attempts - 1) % scenes.len();
-            let seed = Stream::derive("rpf-eval freeze v1", &[name_seed, si as u64, attempts as u64]).next_u64();
+            let h = (attempts - 1) % scenes.len();
+            let seed = Stream::derive(
+                "rpf-eval freeze v1",
+                &[name_seed, si as u64, attempts as u64],
+            )
+            .next_u64();
             if let std::collections::btree_map::Entry::Vacant(e) = samplers.entry(h) {
                 let demo = &worlds[&(h, rkey(cfg.demo_r))];
                 let exec = &worlds[&(h, rkey(cfg.exec_r))];
@@ -215,8 +238,10 @@ pub fn freeze(spec: &SuiteSpec, scenes_root: &Path, camera: &Camera) -> Result<E
             })?;
             match sampler.sample(seed) {
                 Ok((ep, _)) => {
-                    episodes.push(EvalEpisode { setting: si, episode: ep });
-                    k += 1;
+                    episodes.push(EvalEpisode {
+                        setting: si,
+                        episode: ep,
+                    });
                 }
                 Err(rpf_sim::error::SimError::SamplingFailed { .. }) => {}
                 Err(e) => return Err(e.into()),

@@ -3,7 +3,13 @@
 //! reports (tables, plots, trajectory pictures).
 
 pub mod error;
+pub mod freeze;
+pub mod manifest;
+pub mod policies;
 pub mod policy;
+pub mod run;
+pub mod scenes;
 
 pub use error::EvalError;
+pub use manifest::EvalManifest;
 pub use policy::{Actor, EpisodeContext, EvalPolicy, Memory, StepObs, WorldView};

@@ -134,14 +134,24 @@ impl EvalManifest {
         };
         let m: EvalManifest = serde_json::from_slice(&bytes).map_err(|e| bad(e.to_string()))?;
         if m.format != EVAL_FORMAT {
-            return Err(bad(format!("format {} is not supported (expected {EVAL_FORMAT})", m.format)));
+            return Err(bad(format!(
+                "format {} is not supported (expected {EVAL_FORMAT})",
+                m.format
+            )));
         }
         for (i, e) in m.episodes.iter().enumerate() {
             if e.setting >= m.settings.len() {
-                return Err(bad(format!("episode {i} names setting {} of {}", e.setting, m.settings.len())));
+                return Err(bad(format!(
+                    "episode {i} names setting {} of {}",
+                    e.setting,
+                    m.settings.len()
+                )));
             }
             let Some(s) = m.scenes.iter().find(|s| s.id == e.episode.scene_id) else {
-                return Err(bad(format!("episode {i} uses scene {:?}, which is not listed", e.episode.scene_id)));
+                return Err(bad(format!(
+                    "episode {i} uses scene {:?}, which is not listed",
+                    e.episode.scene_id
+                )));
             };
             if s.hash != e.episode.scene_hash {
                 return Err(bad(format!(

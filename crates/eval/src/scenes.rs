@@ -12,7 +12,11 @@ use crate::manifest::{EvalManifest, SceneEntry};
 /// Find a manifest scene under `root/<split>/<id>/`, or regenerate it from
 /// its generator seed when it is not on disk (writing it there), and check
 /// its content hash. A scene whose hash differs is refused, naming it.
-pub fn resolve_scene(entry: &SceneEntry, root: &Path, manifest_path: &Path) -> Result<Scene, EvalError> {
+pub fn resolve_scene(
+    entry: &SceneEntry,
+    root: &Path,
+    manifest_path: &Path,
+) -> Result<Scene, EvalError> {
     let dir: PathBuf = root.join(entry.split.as_str()).join(&entry.id);
     let mismatch = |found: String| EvalError::SceneMismatch {
         scene: entry.id.clone(),
@@ -59,7 +63,11 @@ pub fn resolve_scene(entry: &SceneEntry, root: &Path, manifest_path: &Path) -> R
 }
 
 /// All scenes of a manifest by id, checked.
-pub fn resolve_all(m: &EvalManifest, root: &Path, manifest_path: &Path) -> Result<BTreeMap<String, Scene>, EvalError> {
+pub fn resolve_all(
+    m: &EvalManifest,
+    root: &Path,
+    manifest_path: &Path,
+) -> Result<BTreeMap<String, Scene>, EvalError> {
     let scenes: Vec<Scene> = m
         .scenes
         .par_iter()

@@ -1,0 +1,157 @@
+//! Replaying the committed tiny manifest.
+
+use std::path::{Path, PathBuf};
+
+use rpf_eval::manifest::EvalManifest;
+use rpf_eval::policies::{ExpertEval, OpenLoop};
+use rpf_eval::run::{self, EpisodeResult};
+use rpf_eval::{EvalError, EvalPolicy, freeze, scenes};
+use rpf_sim::metrics::{BootstrapConfig, aggregate};
+
+fn tiny_path() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../manifests/eval/tiny.json")
+}
+
+fn replay(
+    m: &EvalManifest,
+    root: &Path,
+    policy: &dyn EvalPolicy,
+) -> (run::EvalResults, Vec<EpisodeResult>) {
+    let scenes = scenes::resolve_all(m, root, &tiny_path()).unwrap();
+    run::evaluate(
+        m,
+        &scenes,
+        policy,
+        &BootstrapConfig {
+            resamples: 200,
+            seed: 0,
+        },
+        &|| {},
+    )
+    .unwrap()
+}
+
+#[test]
+fn the_committed_manifest_is_what_freeze_makes() {
+    let t = tempfile::tempdir().unwrap();
+    let committed = std::fs::read(tiny_path()).unwrap();
+    let spec = freeze::suite("tiny").unwrap();
+    let m = EvalManifest::read(&tiny_path()).unwrap();
+    let again = freeze::freeze(&spec, t.path(), &m.camera).unwrap();
+    assert!(
+        again.to_json() == committed,
+        "freezing tiny again must give the committed bytes"
+    );
+}
+
+#[test]
+fn noise_free_open_loop_and_the_expert_always_succeed_and_noise_hurts_open_loop() {
+    let t = tempfile::tempdir().unwrap();
+    let m = EvalManifest::read(&tiny_path()).unwrap();
+    // Regenerated from seeds in an empty scenes directory, as in a fresh clone.
+    let (expert, _) = replay(&m, t.path(), &ExpertEval);
+    let (open, episodes) = replay(&m, t.path(), &OpenLoop);
+    for (si, s) in m.settings.iter().enumerate() {
+        let e = expert.settings[si].aggregate.unwrap();
+        assert_eq!(e.success.value, 1.0, "expert in {}", s.label);
+        if s.value == 0.0 {
+            assert_eq!(
+                open.settings[si].aggregate.unwrap().success.value,
+                1.0,
+                "noise-free open loop"
+            );
+        }
+    }
+    let noisy: Vec<&EpisodeResult> = episodes
+        .iter()
+        .filter(|e| m.settings[e.setting].value > 0.0)
+        .collect();
+    let rate = noisy.iter().filter(|e| e.metrics.success).count() as f64 / noisy.len() as f64;
+    assert!(rate < 0.7, "open loop under noise n = 0.2 succeeds {rate}");
+}
+
+#[test]
+fn results_are_byte_identical_on_one_and_two_threads() {
+    let t = tempfile::tempdir().unwrap();
+    let m = EvalManifest::read(&tiny_path()).unwrap();
+    let one = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
+    let two = rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .build()
+        .unwrap();
+    let (ra, ea) = one.install(|| replay(&m, t.path(), &OpenLoop));
+    let (rb, eb) = two.install(|| replay(&m, t.path(), &OpenLoop));
+    let (da, db) = (t.path().join("a"), t.path().join("b"));
+    let (ja, la) = run::write_results(&da, &ra, &ea).unwrap();
+    let (jb, lb) = run::write_results(&db, &rb, &eb).unwrap();
+    assert!(std::fs::read(&ja).unwrap() == std::fs::read(&jb).unwrap());
+    assert!(std::fs::read(&la).unwrap() == std::fs::read(&lb).unwrap());
+    // The files read back.
+    assert_eq!(run::read_results(&ja).unwrap(), ra);
+    assert_eq!(run::read_episodes(&la).unwrap(), ea);
+}
+
+#[test]
+fn aggregates_match_the_episode_records() {
+    let t = tempfile::tempdir().unwrap();
+    let m = EvalManifest::read(&tiny_path()).unwrap();
+    let cfg = BootstrapConfig {
+        resamples: 200,
+        seed: 0,
+    };
+    let (r, episodes) = replay(&m, t.path(), &OpenLoop);
+    for (si, s) in r.settings.iter().enumerate() {
+        let recs: Vec<_> = episodes
+            .iter()
+            .filter(|e| e.setting == si)
+            .map(|e| e.metrics)
+            .collect();
+        let a = s.aggregate.unwrap();
+        assert_eq!(a, aggregate(&recs, &cfg).unwrap());
+        let mean_success = recs.iter().filter(|m| m.success).count() as f64 / recs.len() as f64;
+        assert!((a.success.value - mean_success).abs() < 1e-12);
+        let mut nd: Vec<f64> = recs.iter().map(|m| m.normalised_distance).collect();
+        nd.sort_by(f64::total_cmp);
+        let median = if nd.len() % 2 == 1 {
+            nd[nd.len() / 2]
+        } else {
+            0.5 * (nd[nd.len() / 2 - 1] + nd[nd.len() / 2])
+        };
+        assert!((a.median_normalised_distance.value - median).abs() < 1e-12);
+        assert!(a.success.lo <= a.success.value && a.success.value <= a.success.hi);
+    }
+}
+
+#[test]
+fn tampered_manifests_and_scenes_are_refused() {
+    let t = tempfile::tempdir().unwrap();
+    let mut m = EvalManifest::read(&tiny_path()).unwrap();
+    // A scene whose files changed since freezing.
+    let entry = m.scenes[0].clone();
+    scenes::resolve_scene(&entry, t.path(), &tiny_path()).unwrap();
+    let obj = t.path().join("test").join(&entry.id).join("scene.obj");
+    let mut text = std::fs::read_to_string(&obj).unwrap();
+    text.push_str("# edited\n");
+    std::fs::write(&obj, text).unwrap();
+    match scenes::resolve_scene(&entry, t.path(), &tiny_path()) {
+        Err(EvalError::SceneMismatch { scene, .. }) => assert_eq!(scene, entry.id),
+        other => panic!("expected a scene mismatch, got {other:?}"),
+    }
+    // A manifest whose recorded hash was altered.
+    m.scenes[1].hash = rpf_core::ContentHash::of_bytes(b"tampered");
+    let e = scenes::resolve_scene(&m.scenes[1], &t.path().join("fresh"), &tiny_path())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains(&m.scenes[1].id) && e.contains("refusing"), "{e}");
+    // An episode whose scene hash disagrees with the scene list.
+    let bad = t.path().join("bad.json");
+    m.write(&bad).unwrap();
+    let e = EvalManifest::read(&bad).unwrap_err().to_string();
+    assert!(
+        e.contains("frozen with scene") && e.contains("bad.json"),
+        "{e}"
+    );
+}
