@@ -54,6 +54,36 @@ enum EvalCommand {
         #[arg(long, default_value_t = 1000)]
         resamples: u32,
     },
+    /// Write the base table (Markdown) and the sweep plots (PNG, SVG) from results.
+    Report {
+        /// Results directory (as written by `rpf eval run`).
+        #[arg(long, default_value = "results")]
+        results: PathBuf,
+        /// Output directory.
+        #[arg(long, default_value = "results/report")]
+        out: PathBuf,
+    },
+    /// Draw several noisy roll-outs of policies on one episode over the map.
+    Trajectories {
+        /// Eval manifest.
+        #[arg(long)]
+        manifest: PathBuf,
+        /// Episode index in the manifest.
+        #[arg(long)]
+        episode: usize,
+        /// Comma-separated policies.
+        #[arg(long, default_value = "open-loop,expert")]
+        policies: String,
+        /// Roll-outs per policy.
+        #[arg(long, default_value_t = 5)]
+        rollouts: usize,
+        /// Output PNG.
+        #[arg(long)]
+        out: PathBuf,
+        /// Root of generated scenes.
+        #[arg(long, default_value = "datasets/scenes")]
+        scenes: PathBuf,
+    },
 }
 
 fn make_policy(name: &str) -> Result<Box<dyn EvalPolicy>> {
@@ -155,6 +185,102 @@ pub fn run(args: EvalArgs) -> Result<()> {
                 json.display()
             );
         }
+        EvalCommand::Report { results, out } => report(&results, &out)?,
+        EvalCommand::Trajectories {
+            manifest,
+            episode,
+            policies,
+            rollouts,
+            out,
+            scenes: root,
+        } => trajectories(&manifest, episode, &policies, rollouts, &out, &root)?,
     }
+    Ok(())
+}
+
+#[allow(clippy::print_stdout)]
+fn report(results: &Path, out: &Path) -> Result<()> {
+    let all = rpf_eval::report::collect(results)
+        .with_context(|| format!("reading results under {}", results.display()))?;
+    if all.is_empty() {
+        bail!(
+            "no results under {} (run `rpf eval run` first)",
+            results.display()
+        );
+    }
+    let mut md = String::from("# Results\n\n");
+    if all.contains_key("base-follow") || all.contains_key("base-home") {
+        md.push_str("## Base setting (following and homing, n = 0.2, J = 30, T = 40)\n\n");
+        md.push_str(&rpf_eval::report::base_table(&all));
+        md.push('\n');
+    }
+    if let Some((svg, png)) = rpf_eval::report::sweep_figure(&all) {
+        let (ps, pp) = (out.join("sweeps.svg"), out.join("sweeps.png"));
+        rpf_core::fsio::atomic_write(&ps, svg.as_bytes())
+            .with_context(|| format!("writing {}", ps.display()))?;
+        let mut bytes = Vec::new();
+        png.write_to(
+            &mut std::io::Cursor::new(&mut bytes),
+            image::ImageFormat::Png,
+        )?;
+        rpf_core::fsio::atomic_write(&pp, &bytes)
+            .with_context(|| format!("writing {}", pp.display()))?;
+        md.push_str("## Sweeps\n\n![sweeps](sweeps.png)\n\n");
+    }
+    md.push_str("## Every suite\n\n");
+    md.push_str(&rpf_eval::report::suite_tables(&all));
+    let p = out.join("report.md");
+    rpf_core::fsio::atomic_write(&p, md.as_bytes())
+        .with_context(|| format!("writing {}", p.display()))?;
+    println!("{}", p.display());
+    Ok(())
+}
+
+#[allow(clippy::print_stdout)]
+fn trajectories(
+    manifest: &Path,
+    episode: usize,
+    policies: &str,
+    rollouts: usize,
+    out: &Path,
+    root: &Path,
+) -> Result<()> {
+    let m = EvalManifest::read(manifest)
+        .with_context(|| format!("reading eval manifest {}", manifest.display()))?;
+    let scenes = scenes::resolve_all(&m, root, manifest)?;
+    let e = m
+        .episodes
+        .get(episode)
+        .with_context(|| format!("episode {episode} is not in {}", manifest.display()))?;
+    let mut runs = Vec::new();
+    for name in policies.split(',').map(str::trim).filter(|s| !s.is_empty()) {
+        let p = make_policy(name)?;
+        if !p.supports(&e.episode) {
+            continue;
+        }
+        runs.push((
+            p.name(),
+            run::noisy_rollouts(&m, &scenes, episode, p.as_ref(), rollouts)?,
+        ));
+    }
+    let scene = &scenes[&e.episode.scene_id];
+    let grid = rpf_scenes::NavGrid::build(
+        scene,
+        &scene.variant(e.episode.exec_r),
+        &rpf_scenes::NavConfig::default(),
+    );
+    let start = e.episode.start;
+    let path: Vec<rpf_core::Pose> = e
+        .episode
+        .memory_spec()
+        .path_poses
+        .iter()
+        .map(|p| start.compose(p))
+        .chain(std::iter::once(e.episode.goal))
+        .collect();
+    let img = rpf_eval::report::trajectory_picture(&grid, &path, &runs, &e.episode.goal, 3);
+    img.save(out)
+        .with_context(|| format!("writing {}", out.display()))?;
+    println!("{}", out.display());
     Ok(())
 }

@@ -158,6 +158,21 @@ fn episode_config(task: Task, axis: Axis, v: f64) -> EpisodeConfig {
     c
 }
 
+/// Round an episode's poses to micrometres and microradians so that
+/// manifests stay small; replays use the rounded values.
+fn round_episode(ep: &mut rpf_sim::episode::Episode) {
+    let r = |v: f64| (v * 1e6).round() / 1e6;
+    let rp = |p: &mut rpf_core::Pose| {
+        p.x = r(p.x);
+        p.y = r(p.y);
+        p.theta = r(p.theta);
+    };
+    rp(&mut ep.start);
+    rp(&mut ep.goal);
+    ep.reference.poses.iter_mut().for_each(rp);
+    ep.min_clearance = r(ep.min_clearance);
+}
+
 /// Freeze a suite: generate (or load) its houses under `scenes_root` and
 /// sample its episodes. Deterministic.
 pub fn freeze(
@@ -237,7 +252,8 @@ pub fn freeze(
                 message: "sampler".into(),
             })?;
             match sampler.sample(seed) {
-                Ok((ep, _)) => {
+                Ok((mut ep, _)) => {
+                    round_episode(&mut ep);
                     episodes.push(EvalEpisode {
                         setting: si,
                         episode: ep,

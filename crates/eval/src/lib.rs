@@ -7,6 +7,7 @@ pub mod freeze;
 pub mod manifest;
 pub mod policies;
 pub mod policy;
+pub mod report;
 pub mod run;
 pub mod scenes;
 

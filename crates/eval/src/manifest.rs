@@ -105,11 +105,39 @@ pub struct EvalManifest {
 }
 
 impl EvalManifest {
-    /// Canonical pretty JSON with a trailing newline.
+    /// Canonical JSON with a trailing newline: the header fields pretty,
+    /// then one compact line per episode (small, readable and diffable).
     pub fn to_json(&self) -> Vec<u8> {
-        let mut v = serde_json::to_vec_pretty(self).unwrap_or_default();
-        v.push(b'\n');
-        v
+        #[derive(Serialize)]
+        struct Header<'a> {
+            format: u32,
+            name: &'a str,
+            description: &'a str,
+            camera: &'a Camera,
+            scenes: &'a [SceneEntry],
+            settings: &'a [Setting],
+        }
+        let header = Header {
+            format: self.format,
+            name: &self.name,
+            description: &self.description,
+            camera: &self.camera,
+            scenes: &self.scenes,
+            settings: &self.settings,
+        };
+        let mut out = serde_json::to_string_pretty(&header).unwrap_or_default();
+        out.truncate(out.trim_end().trim_end_matches('}').trim_end().len());
+        out.push_str(",\n  \"episodes\": [");
+        for (i, e) in self.episodes.iter().enumerate() {
+            out.push_str(if i == 0 { "\n    " } else { ",\n    " });
+            out.push_str(&serde_json::to_string(e).unwrap_or_default());
+        }
+        out.push_str(if self.episodes.is_empty() {
+            "]\n}\n"
+        } else {
+            "\n  ]\n}\n"
+        });
+        out.into_bytes()
     }
 
     /// blake3 of the canonical JSON: identifies the manifest in results.

@@ -344,3 +344,42 @@ pub fn read_episodes(path: &Path) -> Result<Vec<EpisodeResult>, EvalError> {
         })
         .collect()
 }
+
+/// Several noisy roll-outs of one manifest episode by a policy (noise
+/// seeds derived from the episode's, `k = 0..n`), for trajectory pictures.
+/// Returns the world poses of each roll-out.
+pub fn noisy_rollouts(
+    m: &EvalManifest,
+    scenes: &BTreeMap<String, Scene>,
+    index: usize,
+    policy: &dyn EvalPolicy,
+    n: usize,
+) -> Result<Vec<Vec<Pose>>, EvalError> {
+    let e = m.episodes.get(index).ok_or_else(|| EvalError::Policy {
+        policy: policy.name(),
+        message: format!(
+            "episode {index} is not in manifest {} ({} episodes)",
+            m.name,
+            m.episodes.len()
+        ),
+    })?;
+    let one = EvalManifest {
+        episodes: vec![e.clone()],
+        ..m.clone()
+    };
+    let worlds = Worlds::build(&one, scenes)?;
+    (0..n)
+        .into_par_iter()
+        .map(|k| {
+            let mut ep = e.episode.clone();
+            ep.noise_seed =
+                rpf_core::Stream::derive("rpf-eval rollouts v1", &[e.episode.noise_seed, k as u64])
+                    .next_u64();
+            let r = run_one(index, e.setting, &ep, &worlds, &m.camera, policy)?;
+            Ok(r.poses
+                .iter()
+                .map(|p| Pose::new(p[0], p[1], p[2]))
+                .collect())
+        })
+        .collect()
+}

@@ -1,0 +1,473 @@
+//! Reports: the base table laid out like the paper's Table 1, sweep plots
+//! like its Figure 3 (PNG and SVG), and top-down trajectory pictures like
+//! its Figure 4.
+
+pub mod canvas;
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use rpf_core::Pose;
+use rpf_scenes::NavGrid;
+use rpf_sim::metrics::{Aggregate, Estimate};
+
+use crate::error::EvalError;
+use crate::manifest::Axis;
+use crate::run::{EvalResults, read_results};
+use canvas::{Anchor, Canvas, Color};
+
+/// Display name, colour and column order of a policy.
+pub fn policy_style(name: &str) -> (String, Color, u32) {
+    match name {
+        "open-loop" => ("Open Loop".into(), [31, 119, 180], 0),
+        "servoing" => ("Visual Servoing".into(), [255, 127, 14], 1),
+        "reconstruct" => ("3D Recons. + Localize".into(), [44, 160, 44], 2),
+        "rpf-no-visual-memory" => ("RPF (no visual mem.)".into(), [148, 103, 189], 3),
+        "rpf-no-recurrence" => ("RPF (no recurrence)".into(), [140, 86, 75], 4),
+        "rpf-constant-increment" => ("RPF (const. increment)".into(), [227, 119, 194], 5),
+        "rpf-gru" => ("GRU".into(), [188, 189, 34], 6),
+        "rpf-nearest-neighbour" => ("Trained NN".into(), [23, 190, 207], 7),
+        "rpf" => ("RPF".into(), [214, 39, 40], 8),
+        "expert" => ("Expert".into(), [110, 110, 110], 9),
+        other => (other.to_string(), [80, 80, 80], 10),
+    }
+}
+
+/// Results files found under a results directory, by manifest then policy
+/// (a policy with several results on one manifest keeps its key prefix).
+pub fn collect(dir: &Path) -> Result<BTreeMap<String, BTreeMap<String, EvalResults>>, EvalError> {
+    let mut out: BTreeMap<String, BTreeMap<String, EvalResults>> = BTreeMap::new();
+    let Ok(rd) = std::fs::read_dir(dir) else {
+        return Ok(out);
+    };
+    let mut files: Vec<PathBuf> = Vec::new();
+    for e in rd.flatten() {
+        if e.path().is_dir()
+            && let Ok(inner) = std::fs::read_dir(e.path())
+        {
+            for f in inner.flatten() {
+                let p = f.path();
+                let name = p
+                    .file_name()
+                    .map(|n| n.to_string_lossy().into_owned())
+                    .unwrap_or_default();
+                if name.ends_with(".json") && !name.ends_with(".episodes.jsonl") {
+                    files.push(p);
+                }
+            }
+        }
+    }
+    files.sort();
+    for f in files {
+        let r = read_results(&f)?;
+        let by_policy = out.entry(r.manifest.clone()).or_default();
+        let mut name = r.policy.name.clone();
+        if by_policy.contains_key(&name) {
+            name = format!("{name}@{}", r.key.short(8));
+        }
+        by_policy.insert(name, r);
+    }
+    Ok(out)
+}
+
+fn order(policies: &BTreeMap<String, EvalResults>) -> Vec<&String> {
+    let mut v: Vec<&String> = policies.keys().collect();
+    v.sort_by_key(|n| {
+        (
+            policy_style(n.split('@').next().unwrap_or(n)).2,
+            (*n).clone(),
+        )
+    });
+    v
+}
+
+fn fmt_est(e: &Estimate) -> String {
+    format!("{:.3} <sub>[{:.2}, {:.2}]</sub>", e.value, e.lo, e.hi)
+}
+
+/// The base table (Markdown) from the `base-follow` and `base-home`
+/// results: success rate, SPL and median normalised distance with 95%
+/// bootstrap intervals, one column per policy.
+pub fn base_table(all: &BTreeMap<String, BTreeMap<String, EvalResults>>) -> String {
+    let mut names: Vec<String> = Vec::new();
+    for m in ["base-follow", "base-home"] {
+        if let Some(p) = all.get(m) {
+            for n in order(p) {
+                if !names.contains(n) {
+                    names.push(n.clone());
+                }
+            }
+        }
+    }
+    names.sort_by_key(|n| (policy_style(n.split('@').next().unwrap_or(n)).2, n.clone()));
+    let mut s = String::new();
+    let _ = write!(s, "| |");
+    for n in &names {
+        let _ = write!(s, " {} |", policy_style(n.split('@').next().unwrap_or(n)).0);
+    }
+    let _ = writeln!(s);
+    let _ = write!(s, "|---|");
+    for _ in &names {
+        let _ = write!(s, "---|");
+    }
+    let _ = writeln!(s);
+    for (m, title) in [("base-follow", "Following"), ("base-home", "Homing")] {
+        let _ = write!(s, "| **{title}** |");
+        for _ in &names {
+            let _ = write!(s, " |");
+        }
+        let _ = writeln!(s);
+        let rows: [(&str, fn(&Aggregate) -> &Estimate); 3] = [
+            ("Success rate ↑", |a| &a.success),
+            ("SPL ↑", |a| &a.spl),
+            ("Median normalised distance ↓", |a| {
+                &a.median_normalised_distance
+            }),
+        ];
+        for (label, get) in rows {
+            let _ = write!(s, "| {label} |");
+            for n in &names {
+                let cell = all
+                    .get(m)
+                    .and_then(|p| p.get(n))
+                    .and_then(|r| r.settings.first())
+                    .map(|st| match &st.aggregate {
+                        Some(a) => fmt_est(get(a)),
+                        None => "--".into(),
+                    })
+                    .unwrap_or_else(|| "not run".into());
+                let _ = write!(s, " {cell} |");
+            }
+            let _ = writeln!(s);
+        }
+    }
+    s
+}
+
+/// A table per suite: one row per setting, one column per policy, each
+/// cell the success rate / SPL / median normalised distance.
+pub fn suite_tables(all: &BTreeMap<String, BTreeMap<String, EvalResults>>) -> String {
+    let mut s = String::new();
+    for (suite, policies) in all {
+        let names = order(policies);
+        let Some(first) = names.first().map(|n| &policies[*n]) else {
+            continue;
+        };
+        let _ = writeln!(s, "### {suite}\n");
+        let _ = writeln!(
+            s,
+            "Success rate / SPL / median normalised distance, with 95% bootstrap intervals of the success rate.\n"
+        );
+        let _ = write!(s, "| setting |");
+        for n in &names {
+            let _ = write!(s, " {} |", policy_style(n.split('@').next().unwrap_or(n)).0);
+        }
+        let _ = writeln!(s);
+        let _ = write!(s, "|---|");
+        for _ in &names {
+            let _ = write!(s, "---|");
+        }
+        let _ = writeln!(s);
+        for (i, st) in first.settings.iter().enumerate() {
+            let _ = write!(s, "| {} {} |", st.setting.task, st.setting.label);
+            for n in &names {
+                let cell = policies[*n]
+                    .settings
+                    .get(i)
+                    .and_then(|x| x.aggregate.as_ref())
+                    .map(|a| {
+                        format!(
+                            "{:.2} <sub>[{:.2}, {:.2}]</sub> / {:.2} / {:.2}",
+                            a.success.value,
+                            a.success.lo,
+                            a.success.hi,
+                            a.spl.value,
+                            a.median_normalised_distance.value
+                        )
+                    })
+                    .unwrap_or_else(|| "--".into());
+                let _ = write!(s, " {cell} |");
+            }
+            let _ = writeln!(s);
+        }
+        let _ = writeln!(s);
+    }
+    s
+}
+
+/// One line of a sweep plot.
+#[derive(Clone, Debug)]
+pub struct Series {
+    /// Legend name.
+    pub name: String,
+    /// Colour.
+    pub color: Color,
+    /// (x, estimate) points.
+    pub points: Vec<(f64, Estimate)>,
+}
+
+/// One panel of a figure.
+#[derive(Clone, Debug)]
+pub struct Panel {
+    /// Title (top row only).
+    pub title: String,
+    /// y label (left column only).
+    pub ylabel: String,
+    /// Ticks on x: (value, label).
+    pub xticks: Vec<(f64, String)>,
+    /// The training setting, drawn as a dotted vertical line.
+    pub base_x: Option<f64>,
+    /// y range.
+    pub y: (f64, f64),
+    /// Lines.
+    pub series: Vec<Series>,
+}
+
+const PW: f64 = 230.0;
+const PH: f64 = 170.0;
+const ML: f64 = 62.0;
+const MT: f64 = 40.0;
+const GAP_X: f64 = 28.0;
+const GAP_Y: f64 = 30.0;
+
+/// Draw a grid of panels (rows x columns) with a shared legend; returns
+/// (SVG, PNG raster).
+pub fn figure(panels: &[Vec<Panel>], legend: &[(String, Color)]) -> (String, image::RgbImage) {
+    let rows = panels.len();
+    let cols = panels.iter().map(Vec::len).max().unwrap_or(0);
+    let w = ML + cols as f64 * (PW + GAP_X) + 10.0;
+    let h = MT + rows as f64 * (PH + GAP_Y) + 50.0;
+    let mut c = Canvas::new(w.ceil() as u32, h.ceil() as u32);
+    let black = [0, 0, 0];
+    let grey = [200, 200, 200];
+    for (ri, row) in panels.iter().enumerate() {
+        for (ci, p) in row.iter().enumerate() {
+            let x0 = ML + ci as f64 * (PW + GAP_X);
+            let y0 = MT + ri as f64 * (PH + GAP_Y);
+            let xs: Vec<f64> = p.xticks.iter().map(|t| t.0).collect();
+            let (xmin, xmax) = (
+                xs.iter().copied().fold(f64::INFINITY, f64::min),
+                xs.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+            );
+            let span = if xmax > xmin { xmax - xmin } else { 1.0 };
+            let px = |x: f64| x0 + 10.0 + (x - xmin) / span * (PW - 20.0);
+            let py = |y: f64| y0 + PH - (y - p.y.0) / (p.y.1 - p.y.0) * PH;
+            for k in 0..=4 {
+                let yv = p.y.0 + (p.y.1 - p.y.0) * f64::from(k) / 4.0;
+                c.polyline(&[(x0, py(yv)), (x0 + PW, py(yv))], grey, 0.6, false);
+                if ci == 0 {
+                    c.text(
+                        x0 - 6.0,
+                        py(yv) + 4.0,
+                        &format!("{yv:.2}"),
+                        11.0,
+                        black,
+                        Anchor::End,
+                    );
+                }
+            }
+            if let Some(b) = p.base_x {
+                c.polyline(&[(px(b), y0), (px(b), y0 + PH)], [90, 90, 90], 1.0, true);
+            }
+            for s in &p.series {
+                if s.points.is_empty() {
+                    continue;
+                }
+                let mut band: Vec<(f64, f64)> = s
+                    .points
+                    .iter()
+                    .map(|(x, e)| (px(*x), py(e.hi.clamp(p.y.0, p.y.1))))
+                    .collect();
+                band.extend(
+                    s.points
+                        .iter()
+                        .rev()
+                        .map(|(x, e)| (px(*x), py(e.lo.clamp(p.y.0, p.y.1)))),
+                );
+                c.polygon(&band, s.color, 0.18);
+                let line: Vec<(f64, f64)> = s
+                    .points
+                    .iter()
+                    .map(|(x, e)| (px(*x), py(e.value.clamp(p.y.0, p.y.1))))
+                    .collect();
+                c.polyline(&line, s.color, 2.0, false);
+                for &(x, y) in &line {
+                    c.circle(x, y, 2.5, s.color);
+                }
+            }
+            c.rect(x0, y0, PW, PH, black, false);
+            for (v, label) in &p.xticks {
+                c.polyline(
+                    &[(px(*v), y0 + PH), (px(*v), y0 + PH + 4.0)],
+                    black,
+                    1.0,
+                    false,
+                );
+                c.text(px(*v), y0 + PH + 16.0, label, 11.0, black, Anchor::Middle);
+            }
+            if ri == 0 {
+                c.text(
+                    x0 + PW / 2.0,
+                    y0 - 10.0,
+                    &p.title,
+                    13.0,
+                    black,
+                    Anchor::Middle,
+                );
+            }
+            if ci == 0 {
+                c.text(4.0, y0 - 8.0, &p.ylabel, 12.0, black, Anchor::Start);
+            }
+        }
+    }
+    let mut lx = ML;
+    let ly = h - 18.0;
+    for (name, color) in legend {
+        c.rect(lx, ly - 9.0, 18.0, 10.0, *color, true);
+        c.text(lx + 24.0, ly, name, 12.0, black, Anchor::Start);
+        lx += 34.0 + name.len() as f64 * 8.0;
+    }
+    c.finish()
+}
+
+/// The sweep suites in the order of the paper's Figure 3 columns.
+pub const SWEEPS: [(&str, &str); 5] = [
+    ("noise-follow", "Following: actuation noise"),
+    ("obstacle-follow", "Following: obstacle distance"),
+    ("length-follow", "Following: path length"),
+    ("noise-home", "Homing: actuation noise"),
+    ("world-change", "Following: world change"),
+];
+
+fn base_value(axis: Axis) -> Option<f64> {
+    match axis {
+        Axis::Noise => Some(0.2),
+        Axis::ObstacleDistance => Some(0.0),
+        Axis::PathLength => Some(1.0),
+        Axis::WorldChange => Some(0.5),
+        Axis::Base => None,
+    }
+}
+
+/// The sweep figure (rows: success, SPL, median normalised distance;
+/// columns: the sweep suites that have results).
+pub fn sweep_figure(
+    all: &BTreeMap<String, BTreeMap<String, EvalResults>>,
+) -> Option<(String, image::RgbImage)> {
+    let metrics: [(&str, fn(&Aggregate) -> Estimate, (f64, f64)); 3] = [
+        ("Success rate", |a| a.success, (0.0, 1.0)),
+        ("SPL", |a| a.spl, (0.0, 1.0)),
+        (
+            "Median normalised distance",
+            |a| a.median_normalised_distance,
+            (0.0, 1.0),
+        ),
+    ];
+    let cols: Vec<(&str, &str)> = SWEEPS
+        .iter()
+        .copied()
+        .filter(|(m, _)| all.contains_key(*m))
+        .collect();
+    if cols.is_empty() {
+        return None;
+    }
+    let mut legend: Vec<(String, Color, u32)> = Vec::new();
+    let mut rows = Vec::new();
+    for (mi, (mname, get, yr)) in metrics.iter().enumerate() {
+        let mut row = Vec::new();
+        for (suite, title) in &cols {
+            let policies = &all[*suite];
+            let mut series = Vec::new();
+            let mut xticks: Vec<(f64, String)> = Vec::new();
+            let mut axis = Axis::Base;
+            for n in order(policies) {
+                let r = &policies[n];
+                let (disp, color, ord) = policy_style(n.split('@').next().unwrap_or(n));
+                let mut pts = Vec::new();
+                for s in &r.settings {
+                    axis = s.setting.axis;
+                    if !xticks.iter().any(|t| t.0 == s.setting.value) {
+                        xticks.push((
+                            s.setting.value,
+                            s.setting.label.replace("n=", "").replace("r=", ""),
+                        ));
+                    }
+                    if let Some(a) = &s.aggregate {
+                        pts.push((s.setting.value, get(a)));
+                    }
+                }
+                if mi == 0 && !legend.iter().any(|l| l.0 == disp) && !pts.is_empty() {
+                    legend.push((disp.clone(), color, ord));
+                }
+                series.push(Series {
+                    name: disp,
+                    color,
+                    points: pts,
+                });
+            }
+            xticks.sort_by(|a, b| a.0.total_cmp(&b.0));
+            row.push(Panel {
+                title: (*title).to_string(),
+                ylabel: (*mname).to_string(),
+                xticks,
+                base_x: base_value(axis),
+                y: *yr,
+                series,
+            });
+        }
+        rows.push(row);
+    }
+    legend.sort_by_key(|l| l.2);
+    let legend: Vec<(String, Color)> = legend.into_iter().map(|l| (l.0, l.1)).collect();
+    Some(figure(&rows, &legend))
+}
+
+/// A top-down picture of several roll-outs over the occupancy map: the
+/// reference path (dashed green), roll-outs as polylines in each policy's
+/// colour, the start (black) and the goal (gold).
+pub fn trajectory_picture(
+    grid: &NavGrid,
+    reference: &[Pose],
+    runs: &[(String, Vec<Vec<Pose>>)],
+    goal: &Pose,
+    px: u32,
+) -> image::RgbImage {
+    let map = grid.map_image(px);
+    let (w, h) = (map.width(), map.height());
+    let mut c = Canvas::new(w, h + 24);
+    c.image(0, 0, &map);
+    let to = |p: &Pose| grid.map_pixel(p.x, p.y, px);
+    let r: Vec<(f64, f64)> = reference.iter().map(to).collect();
+    c.polyline(&r, [0, 140, 0], 2.0, true);
+    for (name, rollouts) in runs {
+        let (_, color, _) = policy_style(name);
+        for ro in rollouts {
+            let pts: Vec<(f64, f64)> = ro.iter().map(to).collect();
+            c.polyline(&pts, color, 1.5, false);
+            if let Some(&(x, y)) = pts.last() {
+                c.circle(x, y, 2.5, color);
+            }
+        }
+    }
+    if let Some(s) = reference.first().map(to) {
+        c.circle(s.0, s.1, 4.0, [0, 0, 0]);
+    }
+    let g = to(goal);
+    c.circle(g.0, g.1, 5.0, [230, 170, 0]);
+    let mut lx = 6.0;
+    for (name, _) in runs {
+        let (disp, color, _) = policy_style(name);
+        c.rect(lx, f64::from(h) + 8.0, 14.0, 9.0, color, true);
+        c.text(
+            lx + 18.0,
+            f64::from(h) + 17.0,
+            &disp,
+            11.0,
+            [0, 0, 0],
+            Anchor::Start,
+        );
+        lx += 30.0 + disp.len() as f64 * 8.0;
+    }
+    c.finish().1
+}
