@@ -58,7 +58,11 @@ impl From<rpf_core::fsio::FsError> for EvalError {
     fn from(e: rpf_core::fsio::FsError) -> Self {
         match e {
             rpf_core::fsio::FsError::Io { op, path, source } => EvalError::Io { op, path, source },
-            rpf_core::fsio::FsError::HashMismatch { path, expected, found } => EvalError::Invalid {
+            rpf_core::fsio::FsError::HashMismatch {
+                path,
+                expected,
+                found,
+            } => EvalError::Invalid {
                 what: "file",
                 message: format!("content hash {found} differs from the recorded {expected}"),
                 path,
