@@ -2,6 +2,7 @@
 //! paper's baselines, metrics with bootstrap confidence intervals, and
 //! reports (tables, plots, trajectory pictures).
 
+pub mod baselines;
 pub mod error;
 pub mod policy;
 
