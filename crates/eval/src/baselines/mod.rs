@@ -1,14 +1,18 @@
-//! The paper's classical baselines (section 4.2), and the local features
-//! and camera geometry they share:
+//! The paper's classical baselines (section 4.2):
 //!
-//! - [`features`]: FAST-9 corners with BRIEF descriptors from `imageproc`,
-//!   exhaustive Hamming matching;
-//! - [`geometry`]: the robot camera's projection and a 3-DoF pose solver
-//!   (two-point RANSAC, Gauss-Newton refinement).
+//! - [`ServoingPolicy`]: visual servoing: virtually execute each action,
+//!   take the one whose predicted view best matches the current target
+//!   reference image by local features; advance the target by ground-truth
+//!   proximity ([`servoing`]).
 //!
-//! Everything is deterministic: all randomness comes from fixed
+//! It uses FAST-9 corners with BRIEF descriptors from `imageproc`
+//! ([`features`]) and is deterministic: all randomness comes from fixed
 //! [`rpf_core::Stream`]s, matching is exhaustive with index tie-breaks, and
-//! nothing iterates a hash map into a result.
+//! nothing iterates a hash map into a result. [`geometry`] holds the robot
+//! camera's projection and a 3-DoF pose solver.
 
 pub mod features;
 pub mod geometry;
+pub mod servoing;
+
+pub use servoing::{ServoingConfig, ServoingPolicy};
