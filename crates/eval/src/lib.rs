@@ -6,6 +6,6 @@ pub mod baselines;
 pub mod error;
 pub mod policy;
 
-pub use baselines::{ServoingConfig, ServoingPolicy};
+pub use baselines::{ReconstructConfig, ReconstructPolicy, ServoingConfig, ServoingPolicy};
 pub use error::EvalError;
 pub use policy::{Actor, EpisodeContext, EvalPolicy, Memory, StepObs, WorldView};
