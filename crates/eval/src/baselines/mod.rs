@@ -19,6 +19,8 @@ pub mod features;
 pub mod geometry;
 pub mod reconstruct;
 pub mod servoing;
+#[doc(hidden)]
+pub mod testing;
 
 pub use reconstruct::{ReconstructConfig, ReconstructPolicy};
 pub use servoing::{ServoingConfig, ServoingPolicy};
