@@ -2,6 +2,7 @@
 //! paper's baselines, metrics with bootstrap confidence intervals, and
 //! reports (tables, plots, trajectory pictures).
 
+pub mod baselines;
 pub mod error;
 pub mod freeze;
 pub mod manifest;
@@ -11,6 +12,7 @@ pub mod report;
 pub mod run;
 pub mod scenes;
 
+pub use baselines::{ReconstructConfig, ReconstructPolicy, ServoingConfig, ServoingPolicy};
 pub use error::EvalError;
 pub use manifest::EvalManifest;
 pub use policy::{Actor, EpisodeContext, EvalPolicy, Memory, StepObs, WorldView};
