@@ -41,7 +41,7 @@ enum EvalCommand {
         /// Eval manifest.
         #[arg(long)]
         manifest: PathBuf,
-        /// Policy: expert, open-loop.
+        /// Policy: expert, open-loop, servoing, reconstruct.
         #[arg(long)]
         policy: String,
         /// Results directory.
@@ -90,7 +90,9 @@ fn make_policy(name: &str) -> Result<Box<dyn EvalPolicy>> {
     Ok(match name {
         "expert" => Box::new(policies::ExpertEval),
         "open-loop" => Box::new(policies::OpenLoop),
-        other => bail!("unknown policy {other:?} (expected expert or open-loop)"),
+        "servoing" => Box::new(rpf_eval::baselines::ServoingPolicy::default()),
+        "reconstruct" => Box::new(rpf_eval::baselines::ReconstructPolicy::default()),
+        other => bail!("unknown policy {other:?} (expected expert, open-loop, servoing or reconstruct)"),
     })
 }
 
