@@ -1,0 +1,740 @@
+//! Host-side batches and their conversion to tensors.
+//!
+//! A batch is what the trainer fills from the Parquet shards (or what
+//! evaluation builds from one demonstration): plain `Vec<u8>` / `Vec<f32>`
+//! buffers with explicit dimensions, padded to the longest memory `J` and the
+//! longest roll-out `T` of the batch.
+//!
+//! # Layout
+//!
+//! Images are RGB `u8`, row-major HWC (`[H, W, 3]`), concatenated.
+//! Poses are `(x, y, theta)` in metres and radians.
+//!
+//! References (demonstrations) are stored once and shared by every roll-out
+//! that uses them (`reference_index`): several DAgger or noise roll-outs of one
+//! demonstration cost one pass of phi over its images.
+//!
+//! | field | shape | meaning |
+//! | --- | --- | --- |
+//! | `ref_images` | `[R, J, H, W, 3]` u8 | reference images I_1..I_J |
+//! | `ref_poses` | `[R, J, 3]` f32 | pose of I_j relative to the reference start |
+//! | `memory_mask` | `[R, J]` bool | true for real memory steps, false for padding |
+//! | `reference_index` | `[B]` | which reference each episode uses |
+//! | `path_actions` | `[B, J]` u8 | actions of the path to walk (0 stay, 1 left, 2 right, 3 forward) |
+//! | `path_poses` | `[B, J, 3]` f32 | poses of the path to walk, relative to the walked start |
+//! | `homing` | `[B]` bool | memory viewpoints differ from the path: synthesise features |
+//! | `walk_start` | `[B, 3]` f32 | the walked start pose in the reference start frame |
+//! | `observations` | `[B, T, H, W, 3]` u8 | observations O_1..O_T |
+//! | `good_actions` | `[B, T]` u8 | bit `a` set iff action `a` is good at step t |
+//! | `step_mask` | `[B, T]` bool | true for real steps, false for padding |
+//!
+//! For **following**, `path_actions`/`path_poses` are the reference's own
+//! actions and poses, `homing` is false and `walk_start` is `(0, 0, 0)`.
+//! For **homing**, the path to walk is the reverse one: `path_actions` are
+//! the reversed reference actions with left and right swapped, `path_poses`
+//! are the poses p~_j of the reversed path relative to the walked start (the
+//! reference end turned by 180 degrees), and `walk_start` is that start
+//! expressed in the reference start frame, so that the relative pose
+//! delta(p_i, p~_j) between each reference image and each target step can be
+//! computed. The memory's images stay the forward-walk views.
+//!
+//! A valid step whose good-action set is empty carries no training signal and
+//! is left out of the loss and the accuracy.
+
+use burn::tensor::{Device, Int, Tensor, TensorData};
+use rpf_core::Pose;
+
+use crate::ModelError;
+
+/// Number of macro-actions: 0 stay, 1 rotate left, 2 rotate right, 3 forward.
+pub const NUM_ACTIONS: usize = 4;
+
+/// Positions enter the network in units of this many metres, so that the
+/// pose features of a base-length path stay of order one.
+pub const POSITION_SCALE_M: f32 = 4.0;
+
+/// Features of a pose (or a relative pose): `(x / s, y / s, cos theta, sin theta)`
+/// with s = [`POSITION_SCALE_M`].
+pub fn pose_features(x: f32, y: f32, theta: f32) -> [f32; 4] {
+    let (s, c) = theta.sin_cos();
+    [x / POSITION_SCALE_M, y / POSITION_SCALE_M, c, s]
+}
+
+/// The memory side of a batch: references and the paths to walk, without
+/// observations. This is what the step-wise controller needs.
+#[derive(Clone, Debug, PartialEq, Default)]
+pub struct MemoryBatch {
+    /// Image height.
+    pub height: usize,
+    /// Image width.
+    pub width: usize,
+    /// Padded memory length J.
+    pub memory_len: usize,
+    /// Number of distinct references R.
+    pub num_references: usize,
+    /// `[R, J, H, W, 3]` reference images.
+    pub ref_images: Vec<u8>,
+    /// `[R, J, 3]` reference poses relative to the reference start.
+    pub ref_poses: Vec<f32>,
+    /// `[R, J]` memory validity.
+    pub memory_mask: Vec<bool>,
+    /// Number of episodes B.
+    pub num_episodes: usize,
+    /// `[B]` index of each episode's reference.
+    pub reference_index: Vec<usize>,
+    /// `[B, J]` actions of the path to walk.
+    pub path_actions: Vec<u8>,
+    /// `[B, J, 3]` poses of the path to walk relative to the walked start.
+    pub path_poses: Vec<f32>,
+    /// `[B]` whether features are synthesised for the path (homing).
+    pub homing: Vec<bool>,
+    /// `[B, 3]` the walked start in the reference start frame.
+    pub walk_start: Vec<f32>,
+}
+
+/// A training or evaluation batch: memory plus teacher-forced observations
+/// and good-action labels.
+#[derive(Clone, Debug, PartialEq, Default)]
+pub struct EpisodeBatch {
+    /// References and paths.
+    pub memory: MemoryBatch,
+    /// Padded roll-out length T.
+    pub steps: usize,
+    /// `[B, T, H, W, 3]` observations.
+    pub observations: Vec<u8>,
+    /// `[B, T]` good-action bit masks.
+    pub good_actions: Vec<u8>,
+    /// `[B, T]` step validity.
+    pub step_mask: Vec<bool>,
+}
+
+/// The path an episode walks through its memory.
+#[derive(Clone, Copy, Debug)]
+pub struct PathSpec<'a> {
+    /// Index of the reference (as returned by `push_reference`).
+    pub reference: usize,
+    /// Actions of the path to walk, one per memory step.
+    pub actions: &'a [u8],
+    /// Poses of the path to walk relative to the walked start, one per
+    /// memory step.
+    pub poses: &'a [[f32; 3]],
+    /// For homing: the walked start in the reference start frame. `None`
+    /// for following (the memory's viewpoints are the path's).
+    pub homing_start: Option<[f32; 3]>,
+}
+
+fn err<T>(m: String) -> Result<T, ModelError> {
+    Err(ModelError::Batch(m))
+}
+
+impl MemoryBatch {
+    /// An empty batch of `height` x `width` images padded to `memory_len`.
+    pub fn new(height: usize, width: usize, memory_len: usize) -> Self {
+        Self {
+            height,
+            width,
+            memory_len,
+            ..Self::default()
+        }
+    }
+
+    fn image_len(&self) -> usize {
+        self.height * self.width * 3
+    }
+
+    /// Add a reference of `poses.len()` steps (at most `memory_len`);
+    /// `images` holds as many HWC images. Returns its index.
+    pub fn push_reference(
+        &mut self,
+        images: &[u8],
+        poses: &[[f32; 3]],
+    ) -> Result<usize, ModelError> {
+        let n = poses.len();
+        let il = self.image_len();
+        if n == 0 || n > self.memory_len {
+            return err(format!(
+                "reference of {n} steps does not fit memory length {}",
+                self.memory_len
+            ));
+        }
+        if images.len() != n * il {
+            return err(format!(
+                "reference of {n} steps has {} image bytes, expected {}",
+                images.len(),
+                n * il
+            ));
+        }
+        let pad = self.memory_len - n;
+        self.ref_images.extend_from_slice(images);
+        self.ref_images.resize(self.ref_images.len() + pad * il, 0);
+        for p in poses {
+            self.ref_poses.extend_from_slice(p);
+        }
+        self.ref_poses.resize(self.ref_poses.len() + pad * 3, 0.0);
+        self.memory_mask.extend((0..self.memory_len).map(|j| j < n));
+        self.num_references += 1;
+        Ok(self.num_references - 1)
+    }
+
+    /// Add an episode walking `path` through one of the references.
+    pub fn push_path(&mut self, path: PathSpec<'_>) -> Result<(), ModelError> {
+        let j = self.memory_len;
+        if path.reference >= self.num_references {
+            return err(format!(
+                "reference index {} out of range ({} references)",
+                path.reference, self.num_references
+            ));
+        }
+        let len = self.memory_mask[path.reference * j..(path.reference + 1) * j]
+            .iter()
+            .filter(|&&m| m)
+            .count();
+        if path.actions.len() != len || path.poses.len() != len {
+            return err(format!(
+                "path has {} actions and {} poses but its reference has {len} steps",
+                path.actions.len(),
+                path.poses.len()
+            ));
+        }
+        if let Some(a) = path
+            .actions
+            .iter()
+            .find(|&&a| usize::from(a) >= NUM_ACTIONS)
+        {
+            return err(format!("action {a} out of range"));
+        }
+        self.reference_index.push(path.reference);
+        self.path_actions.extend_from_slice(path.actions);
+        self.path_actions
+            .resize(self.path_actions.len() + j - len, 0);
+        for p in path.poses {
+            self.path_poses.extend_from_slice(p);
+        }
+        self.path_poses
+            .resize(self.path_poses.len() + (j - len) * 3, 0.0);
+        self.homing.push(path.homing_start.is_some());
+        self.walk_start
+            .extend_from_slice(&path.homing_start.unwrap_or([0.0; 3]));
+        self.num_episodes += 1;
+        Ok(())
+    }
+
+    /// Check every buffer against the declared dimensions and every value
+    /// against its range.
+    pub fn validate(&self) -> Result<(), ModelError> {
+        let (r, b, j) = (self.num_references, self.num_episodes, self.memory_len);
+        if self.height == 0 || self.width == 0 || j == 0 {
+            return err(format!(
+                "empty dimensions: {}x{} images, memory length {j}",
+                self.height, self.width
+            ));
+        }
+        let checks = [
+            (
+                "ref_images",
+                self.ref_images.len(),
+                r * j * self.image_len(),
+            ),
+            ("ref_poses", self.ref_poses.len(), r * j * 3),
+            ("memory_mask", self.memory_mask.len(), r * j),
+            ("reference_index", self.reference_index.len(), b),
+            ("path_actions", self.path_actions.len(), b * j),
+            ("path_poses", self.path_poses.len(), b * j * 3),
+            ("homing", self.homing.len(), b),
+            ("walk_start", self.walk_start.len(), b * 3),
+        ];
+        for (name, got, want) in checks {
+            if got != want {
+                return err(format!("{name} has {got} values, expected {want}"));
+            }
+        }
+        if let Some(i) = self.reference_index.iter().find(|&&i| i >= r) {
+            return err(format!("reference index {i} out of range ({r} references)"));
+        }
+        if let Some(a) = self
+            .path_actions
+            .iter()
+            .find(|&&a| usize::from(a) >= NUM_ACTIONS)
+        {
+            return err(format!("action {a} out of range"));
+        }
+        if self
+            .ref_poses
+            .iter()
+            .chain(&self.path_poses)
+            .chain(&self.walk_start)
+            .any(|v| !v.is_finite())
+        {
+            return err("non-finite pose".into());
+        }
+        Ok(())
+    }
+
+    /// Number of valid memory steps of each episode's reference.
+    pub fn memory_lengths(&self) -> Vec<usize> {
+        let j = self.memory_len;
+        self.reference_index
+            .iter()
+            .map(|&r| {
+                self.memory_mask[r * j..(r + 1) * j]
+                    .iter()
+                    .filter(|&&m| m)
+                    .count()
+            })
+            .collect()
+    }
+}
+
+impl EpisodeBatch {
+    /// An empty batch of `height` x `width` images padded to `memory_len`
+    /// memory steps and `steps` roll-out steps.
+    pub fn new(height: usize, width: usize, memory_len: usize, steps: usize) -> Self {
+        Self {
+            memory: MemoryBatch::new(height, width, memory_len),
+            steps,
+            ..Self::default()
+        }
+    }
+
+    /// Add a reference; see [`MemoryBatch::push_reference`].
+    pub fn push_reference(
+        &mut self,
+        images: &[u8],
+        poses: &[[f32; 3]],
+    ) -> Result<usize, ModelError> {
+        self.memory.push_reference(images, poses)
+    }
+
+    /// Add an episode: its path through a reference, its `n <= steps`
+    /// observations (HWC images) and their good-action masks.
+    pub fn push_episode(
+        &mut self,
+        path: PathSpec<'_>,
+        observations: &[u8],
+        good_actions: &[u8],
+    ) -> Result<(), ModelError> {
+        let n = good_actions.len();
+        let il = self.memory.image_len();
+        if n == 0 || n > self.steps {
+            return err(format!(
+                "episode of {n} steps does not fit {} steps",
+                self.steps
+            ));
+        }
+        if observations.len() != n * il {
+            return err(format!(
+                "episode of {n} steps has {} observation bytes, expected {}",
+                observations.len(),
+                n * il
+            ));
+        }
+        if let Some(g) = good_actions.iter().find(|&&g| g >= 1 << NUM_ACTIONS) {
+            return err(format!(
+                "good-action mask {g:#b} has bits beyond {NUM_ACTIONS} actions"
+            ));
+        }
+        self.memory.push_path(path)?;
+        let pad = self.steps - n;
+        self.observations.extend_from_slice(observations);
+        self.observations
+            .resize(self.observations.len() + pad * il, 0);
+        self.good_actions.extend_from_slice(good_actions);
+        self.good_actions.resize(self.good_actions.len() + pad, 0);
+        self.step_mask.extend((0..self.steps).map(|t| t < n));
+        Ok(())
+    }
+
+    /// Number of episodes B.
+    pub fn num_episodes(&self) -> usize {
+        self.memory.num_episodes
+    }
+
+    /// Check every buffer against the declared dimensions and every value
+    /// against its range.
+    pub fn validate(&self) -> Result<(), ModelError> {
+        self.memory.validate()?;
+        let (b, t) = (self.memory.num_episodes, self.steps);
+        if t == 0 {
+            return err("zero steps".into());
+        }
+        let checks = [
+            (
+                "observations",
+                self.observations.len(),
+                b * t * self.memory.image_len(),
+            ),
+            ("good_actions", self.good_actions.len(), b * t),
+            ("step_mask", self.step_mask.len(), b * t),
+        ];
+        for (name, got, want) in checks {
+            if got != want {
+                return err(format!("{name} has {got} values, expected {want}"));
+            }
+        }
+        if let Some(g) = self.good_actions.iter().find(|&&g| g >= 1 << NUM_ACTIONS) {
+            return err(format!(
+                "good-action mask {g:#b} has bits beyond {NUM_ACTIONS} actions"
+            ));
+        }
+        Ok(())
+    }
+
+    /// Whether step `t` of episode `b` counts in the loss: valid and with a
+    /// non-empty good set.
+    pub fn counts(&self, b: usize, t: usize) -> bool {
+        let i = b * self.steps + t;
+        self.step_mask[i] && self.good_actions[i] != 0
+    }
+}
+
+/// u8 -> f32 lookup: pixel / 255 - 0.5.
+fn pixel_table() -> [f32; 256] {
+    let mut t = [0.0f32; 256];
+    for (i, v) in t.iter_mut().enumerate() {
+        *v = i as f32 / 255.0 - 0.5;
+    }
+    t
+}
+
+/// Packs selected HWC u8 images into one NCHW f32 buffer in a single pass.
+pub(crate) struct ImagePacker {
+    table: [f32; 256],
+    plane: usize,
+    data: Vec<f32>,
+    count: usize,
+}
+
+impl ImagePacker {
+    pub(crate) fn new(height: usize, width: usize, capacity: usize) -> Self {
+        Self {
+            table: pixel_table(),
+            plane: height * width,
+            data: Vec::with_capacity(capacity * 3 * height * width),
+            count: 0,
+        }
+    }
+
+    /// Append one HWC image; returns its row.
+    pub(crate) fn push(&mut self, hwc: &[u8]) -> usize {
+        let p = self.plane;
+        let start = self.data.len();
+        self.data.resize(start + 3 * p, 0.0);
+        let (r, rest) = self.data[start..].split_at_mut(p);
+        let (g, b) = rest.split_at_mut(p);
+        for (i, px) in hwc.chunks_exact(3).enumerate() {
+            r[i] = self.table[usize::from(px[0])];
+            g[i] = self.table[usize::from(px[1])];
+            b[i] = self.table[usize::from(px[2])];
+        }
+        self.count += 1;
+        self.count - 1
+    }
+
+    /// Number of packed images.
+    pub(crate) fn len(&self) -> usize {
+        self.count
+    }
+
+    /// The `[N, 3, H, W]` tensor of the packed images, None if empty.
+    pub(crate) fn finish(self, height: usize, width: usize, device: &Device) -> Option<Tensor<4>> {
+        let n = self.count;
+        (n > 0).then(|| float_tensor(self.data, [n, 3, height, width], device))
+    }
+}
+
+/// Device tensors of the homing episodes of a batch.
+#[derive(Clone, Debug)]
+pub(crate) struct HomingTensors {
+    /// `[Bh]` rows of the homing episodes.
+    pub rows: Tensor<1, Int>,
+    /// `[Bh, J (target), J (source), 4]` features of delta(p_i, p~_j).
+    pub delta: Tensor<4>,
+    /// `[B * J]` rows into `cat(reference-view features [B*J], synthesised [Bh*J])`
+    /// giving each episode's memory features.
+    pub assemble: Tensor<1, Int>,
+}
+
+/// Device tensors of the memory side of a batch.
+#[derive(Clone, Debug)]
+pub(crate) struct MemoryTensors {
+    pub batch: usize,
+    pub memory_len: usize,
+    /// `[B * J]` rows of each episode's reference images in the image-feature
+    /// table (the table's last row is zeros, used for padding). `None`
+    /// without visual memory.
+    pub image_rows: Option<Tensor<1, Int>>,
+    /// `[B, J, 4]` one-hot path actions.
+    pub actions: Tensor<3>,
+    /// `[B, J, 4]` path pose features.
+    pub poses: Tensor<3>,
+    /// `[B, J]` memory validity as 0/1.
+    pub mask: Tensor<2>,
+    /// Present when some episode is homing (and the model has visual memory).
+    pub homing: Option<HomingTensors>,
+}
+
+/// A batch converted to device tensors, ready for [`crate::RpfModel::forward`].
+#[derive(Clone, Debug)]
+pub struct BatchTensors {
+    /// `[N, 3, H, W]`: the valid reference images, then the valid
+    /// observations (padding is never encoded). `None` if there are none.
+    pub(crate) images: Option<Tensor<4>>,
+    /// N, the number of rows of `images`; row N of the feature table is zeros.
+    pub(crate) num_images: usize,
+    pub(crate) memory: MemoryTensors,
+    pub(crate) steps: usize,
+    /// `[B * T]` rows of the observations in the feature table.
+    pub(crate) obs_rows: Tensor<1, Int>,
+    /// `[B, T, 4]` good actions as 0/1 (all ones on steps that do not count).
+    pub(crate) good: Tensor<3>,
+    /// `[B, T]` 1 where the step counts in the loss.
+    pub(crate) counts: Tensor<2>,
+    /// Host copies for the accuracy: good masks and counting steps.
+    pub(crate) good_host: Vec<u8>,
+    pub(crate) counts_host: Vec<bool>,
+}
+
+impl BatchTensors {
+    /// Number of episodes B.
+    pub fn num_episodes(&self) -> usize {
+        self.memory.batch
+    }
+
+    /// Padded roll-out length T.
+    pub fn steps(&self) -> usize {
+        self.steps
+    }
+
+    /// Padded memory length J.
+    pub fn memory_len(&self) -> usize {
+        self.memory.memory_len
+    }
+
+    /// Number of steps that count in the loss.
+    pub fn counted_steps(&self) -> usize {
+        self.counts_host.iter().filter(|&&c| c).count()
+    }
+
+    /// Number of images phi encodes for this batch.
+    pub fn num_images(&self) -> usize {
+        self.num_images
+    }
+}
+
+fn int_tensor(values: Vec<i64>, device: &Device) -> Tensor<1, Int> {
+    let n = values.len();
+    Tensor::from_data(TensorData::new(values, [n]), device)
+}
+
+fn float_tensor<const D: usize>(values: Vec<f32>, shape: [usize; D], device: &Device) -> Tensor<D> {
+    Tensor::from_data(TensorData::new(values, shape), device)
+}
+
+/// Build the memory tensors, packing the needed reference images into
+/// `packer` (each distinct valid reference image once).
+///
+/// The memory rows are returned on the host with -1 for padding, to be
+/// pointed at the feature table's zero row once the number of packed images
+/// is known (see [`resolve_rows`]); `image_rows` is left `None`.
+pub(crate) fn memory_tensors(
+    m: &MemoryBatch,
+    visual: bool,
+    packer: &mut ImagePacker,
+    device: &Device,
+) -> (MemoryTensors, Option<Vec<i64>>) {
+    let (b, j) = (m.num_episodes, m.memory_len);
+    let il = m.image_len();
+
+    // Reference images: only those of referenced, valid steps, once each.
+    let image_rows = if visual {
+        let mut ref_row = vec![usize::MAX; m.num_references * j];
+        for &r in &m.reference_index {
+            for k in 0..j {
+                let i = r * j + k;
+                if m.memory_mask[i] && ref_row[i] == usize::MAX {
+                    ref_row[i] = packer.push(&m.ref_images[i * il..(i + 1) * il]);
+                }
+            }
+        }
+        let mut rows = Vec::with_capacity(b * j);
+        for &r in &m.reference_index {
+            for k in 0..j {
+                let row = ref_row[r * j + k];
+                // usize::MAX marks padding: resolved to the zero row later.
+                rows.push(if row == usize::MAX { -1 } else { row as i64 });
+            }
+        }
+        Some(rows)
+    } else {
+        None
+    };
+
+    let mut actions = vec![0.0f32; b * j * NUM_ACTIONS];
+    let mut poses = vec![0.0f32; b * j * 4];
+    let mut mask = vec![0.0f32; b * j];
+    for e in 0..b {
+        let r = m.reference_index[e];
+        for k in 0..j {
+            let i = e * j + k;
+            if !m.memory_mask[r * j + k] {
+                continue;
+            }
+            mask[i] = 1.0;
+            actions[i * NUM_ACTIONS + usize::from(m.path_actions[i])] = 1.0;
+            let p = &m.path_poses[i * 3..i * 3 + 3];
+            poses[i * 4..i * 4 + 4].copy_from_slice(&pose_features(p[0], p[1], p[2]));
+        }
+    }
+
+    let homing_rows: Vec<usize> = (0..b).filter(|&e| m.homing[e]).collect();
+    let homing = if visual && !homing_rows.is_empty() {
+        let bh = homing_rows.len();
+        let mut delta = vec![0.0f32; bh * j * j * 4];
+        for (h, &e) in homing_rows.iter().enumerate() {
+            let r = m.reference_index[e];
+            let ws = &m.walk_start[e * 3..e * 3 + 3];
+            let walk_start = Pose::new(f64::from(ws[0]), f64::from(ws[1]), f64::from(ws[2]));
+            // Reference viewpoints p_i in the walked-start frame.
+            let sources: Vec<Pose> = (0..j)
+                .map(|i| {
+                    let p = &m.ref_poses[(r * j + i) * 3..(r * j + i) * 3 + 3];
+                    Pose::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]))
+                        .relative_to(&walk_start)
+                })
+                .collect();
+            for tj in 0..j {
+                if !m.memory_mask[r * j + tj] {
+                    continue;
+                }
+                let p = &m.path_poses[(e * j + tj) * 3..(e * j + tj) * 3 + 3];
+                let target = Pose::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]));
+                for (si, s) in sources.iter().enumerate() {
+                    if !m.memory_mask[r * j + si] {
+                        continue;
+                    }
+                    let d = s.relative_to(&target);
+                    let o = ((h * j + tj) * j + si) * 4;
+                    delta[o..o + 4].copy_from_slice(&pose_features(
+                        d.x as f32,
+                        d.y as f32,
+                        d.theta as f32,
+                    ));
+                }
+            }
+        }
+        let mut assemble: Vec<i64> = (0..(b * j) as i64).collect();
+        for (h, &e) in homing_rows.iter().enumerate() {
+            for k in 0..j {
+                assemble[e * j + k] = (b * j + h * j + k) as i64;
+            }
+        }
+        Some(HomingTensors {
+            rows: int_tensor(homing_rows.iter().map(|&e| e as i64).collect(), device),
+            delta: float_tensor(delta, [bh, j, j, 4], device),
+            assemble: int_tensor(assemble, device),
+        })
+    } else {
+        None
+    };
+
+    let tensors = MemoryTensors {
+        batch: b,
+        memory_len: j,
+        image_rows: None,
+        actions: float_tensor(actions, [b, j, NUM_ACTIONS], device),
+        poses: float_tensor(poses, [b, j, 4], device),
+        mask: float_tensor(mask, [b, j], device),
+        homing,
+    };
+    (tensors, image_rows)
+}
+
+/// Point padding rows (-1) at the zero row `n` of the feature table.
+pub(crate) fn resolve_rows(rows: Vec<i64>, n: usize, device: &Device) -> Tensor<1, Int> {
+    int_tensor(
+        rows.into_iter()
+            .map(|r| if r < 0 { n as i64 } else { r })
+            .collect(),
+        device,
+    )
+}
+
+/// Convert a whole batch (memory and observations) to device tensors.
+pub(crate) fn batch_tensors(
+    batch: &EpisodeBatch,
+    visual: bool,
+    device: &Device,
+) -> Result<BatchTensors, ModelError> {
+    batch.validate()?;
+    let m = &batch.memory;
+    let (b, t, j) = (m.num_episodes, batch.steps, m.memory_len);
+    if b == 0 {
+        return err("no episodes".into());
+    }
+    let il = m.image_len();
+    let capacity = if visual { m.num_references * j } else { 0 } + b * t;
+    let mut packer = ImagePacker::new(m.height, m.width, capacity);
+    let (mut memory, mem_rows) = memory_tensors(m, visual, &mut packer, device);
+
+    let mut obs_rows = Vec::with_capacity(b * t);
+    for i in 0..b * t {
+        obs_rows.push(if batch.step_mask[i] {
+            packer.push(&batch.observations[i * il..(i + 1) * il]) as i64
+        } else {
+            -1
+        });
+    }
+    let n = packer.len();
+    let images = packer.finish(m.height, m.width, device);
+    memory.image_rows = mem_rows.map(|rows| resolve_rows(rows, n, device));
+
+    let mut good = vec![1.0f32; b * t * NUM_ACTIONS];
+    let mut counts = vec![0.0f32; b * t];
+    let mut counts_host = vec![false; b * t];
+    for e in 0..b {
+        for s in 0..t {
+            let i = e * t + s;
+            if batch.counts(e, s) {
+                counts[i] = 1.0;
+                counts_host[i] = true;
+                for a in 0..NUM_ACTIONS {
+                    good[i * NUM_ACTIONS + a] = f32::from((batch.good_actions[i] >> a) & 1);
+                }
+            }
+        }
+    }
+    Ok(BatchTensors {
+        images,
+        num_images: n,
+        memory,
+        steps: t,
+        obs_rows: resolve_rows(obs_rows, n, device),
+        good: float_tensor(good, [b, t, NUM_ACTIONS], device),
+        counts: float_tensor(counts, [b, t], device),
+        good_host: batch.good_actions.clone(),
+        counts_host,
+    })
+}
+
+/// Convert observations of one step (`[B, H, W, 3]`) to `[B, 3, H, W]`.
+pub(crate) fn observation_tensor(
+    observations: &[u8],
+    batch: usize,
+    height: usize,
+    width: usize,
+    device: &Device,
+) -> Result<Tensor<4>, ModelError> {
+    let il = height * width * 3;
+    if observations.len() != batch * il {
+        return err(format!(
+            "{} observation bytes for {batch} episodes of {height}x{width} images, expected {}",
+            observations.len(),
+            batch * il
+        ));
+    }
+    let mut packer = ImagePacker::new(height, width, batch);
+    for img in observations.chunks_exact(il) {
+        packer.push(img);
+    }
+    Ok(float_tensor(packer.data, [batch, 3, height, width], device))
+}

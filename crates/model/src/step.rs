@@ -1,0 +1,147 @@
+//! Step-wise inference for closed-loop control.
+
+use burn::tensor::activation::softmax;
+use burn::tensor::{Device, Tensor};
+
+use crate::batch::{ImagePacker, memory_tensors, observation_tensor, resolve_rows};
+use crate::model::{EncodedMemory, PolicyState, argmax};
+use crate::{MemoryBatch, ModelError, NUM_ACTIONS, RpfModel};
+
+/// The outputs of one control step for each of the B episodes.
+#[derive(Clone, Debug, PartialEq)]
+pub struct StepOutput {
+    /// `[B, 4]` action logits, row-major.
+    pub logits: Vec<f32>,
+    /// `[B, 4]` action probabilities (softmax of the logits).
+    pub probabilities: Vec<f32>,
+    /// `[B]` pointer eta_t this step read the memory at (0-based).
+    pub eta: Vec<f32>,
+    /// `[B]` pointer increment applied after this step.
+    pub increment: Vec<f32>,
+}
+
+impl StepOutput {
+    /// Number of episodes.
+    pub fn len(&self) -> usize {
+        self.eta.len()
+    }
+
+    /// Whether there are no episodes.
+    pub fn is_empty(&self) -> bool {
+        self.eta.is_empty()
+    }
+
+    /// The most likely action of episode `b`.
+    pub fn greedy_action(&self, b: usize) -> u8 {
+        argmax(&self.logits[b * NUM_ACTIONS..(b + 1) * NUM_ACTIONS]) as u8
+    }
+}
+
+/// A closed-loop controller over B episodes: the memory is encoded once,
+/// then each [`Controller::step`] takes one observation per episode and
+/// carries the GRU state h and the pointer eta to the next call.
+///
+/// Build it from a model on a device without autodiff (for a training model,
+/// `model.valid()`), or every step records a graph for nothing.
+#[derive(Debug)]
+pub struct Controller<'m> {
+    model: &'m RpfModel,
+    device: Device,
+    memory: EncodedMemory,
+    state: PolicyState,
+    batch: usize,
+    steps: usize,
+}
+
+fn host(t: Tensor<2>) -> Result<Vec<f32>, ModelError> {
+    t.into_data()
+        .try_into_vec()
+        .map_err(|e| ModelError::Data(format!("{e:?}")))
+}
+
+impl RpfModel {
+    /// A controller for the episodes of `memory` (references, the paths to
+    /// walk, homing flags), starting at h_1 = 0 and eta_1 = 0.
+    pub fn controller(&self, memory: &MemoryBatch) -> Result<Controller<'_>, ModelError> {
+        memory.validate()?;
+        if memory.num_episodes == 0 {
+            return Err(ModelError::Batch("no episodes".into()));
+        }
+        let (h, w) = (memory.height, memory.width);
+        let c = self.config();
+        if (h, w) != (c.image_height, c.image_width) {
+            return Err(ModelError::Resolution {
+                got_h: h,
+                got_w: w,
+                want_h: c.image_height,
+                want_w: c.image_width,
+            });
+        }
+        let device = self.device();
+        let visual = self.variant().uses_visual_memory();
+        let mut packer = ImagePacker::new(h, w, memory.num_references * memory.memory_len);
+        let (mut tensors, rows) = memory_tensors(memory, visual, &mut packer, &device);
+        let n = packer.len();
+        let images = packer.finish(h, w, &device);
+        tensors.image_rows = rows.map(|r| resolve_rows(r, n, &device));
+        let table = self.feature_table(images, &device);
+        let encoded = self.encode_memory(&tensors, &table);
+        Ok(Controller {
+            model: self,
+            state: self.initial_state(memory.num_episodes, &device),
+            device,
+            memory: encoded,
+            batch: memory.num_episodes,
+            steps: 0,
+        })
+    }
+}
+
+impl Controller<'_> {
+    /// Number of episodes B.
+    pub fn num_episodes(&self) -> usize {
+        self.batch
+    }
+
+    /// Number of steps taken since the start (or the last reset).
+    pub fn steps_taken(&self) -> usize {
+        self.steps
+    }
+
+    /// Back to h_1 = 0, eta_1 = 0 with the same memory.
+    pub fn reset(&mut self) {
+        self.state = self.model.initial_state(self.batch, &self.device);
+        self.steps = 0;
+    }
+
+    /// One step: `observations` holds the current RGB u8 HWC image of each
+    /// of the B episodes (`[B, H, W, 3]`).
+    pub fn step(&mut self, observations: &[u8]) -> Result<StepOutput, ModelError> {
+        let c = self.model.config();
+        let (b, f) = (self.batch, c.feature_dim);
+        let images =
+            observation_tensor(observations, b, c.image_height, c.image_width, &self.device)?;
+        let features = self.model.phi().forward(images);
+        let (logits, eta, increment) = if let Some(l) = self
+            .model
+            .nn_logits(&self.memory, features.clone().reshape([b, 1, f]))
+        {
+            let zeros = Tensor::<2>::zeros([b, 1], &self.device);
+            (l.reshape([b, NUM_ACTIONS]), zeros.clone(), zeros)
+        } else {
+            let pre = self
+                .model
+                .observation_input(features)
+                .expect("non-nearest-neighbour variants have a policy");
+            self.model.policy_step(&self.memory, &mut self.state, pre)
+        };
+        self.steps += 1;
+        let probabilities = host(softmax(logits.clone(), 1))?;
+        Ok(StepOutput {
+            logits: host(logits)?,
+            probabilities,
+            eta: host(eta)?,
+            increment: host(increment)?,
+        })
+    }
+}

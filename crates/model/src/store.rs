@@ -1,0 +1,196 @@
+//! Saving and loading: a burn record (burnpack) of the weights plus a small
+//! JSON model card.
+//!
+//! A saved model is a directory holding
+//!
+//! - [`WEIGHTS_FILE`]: the burn [`ModuleRecord`] of every parameter;
+//! - [`CARD_FILE`]: the [`ModelCard`] (variant, widths, resolution, the whole
+//!   config, parameter count, and the blake3 of the weights).
+//!
+//! The card's `weights_blake3` is a hash of the parameter *values* (each
+//! parameter's path, shape and little-endian f32 data, in module order), so
+//! equal weights have equal hashes whatever the file encoding; `file_blake3`
+//! is the hash of the weights file's bytes, checked before the file is
+//! decoded. Both files are written atomically.
+
+use std::path::Path;
+
+use burn::module::{Module, ModuleVisitor, Param};
+use burn::store::ModuleRecord;
+use burn::tensor::{Bytes, Device, Tensor};
+use rpf_core::{ContentHash, fsio};
+use serde::{Deserialize, Serialize};
+
+use crate::{ModelConfig, ModelError, RpfModel, Variant};
+
+/// Name of the weights file in a saved model directory.
+pub const WEIGHTS_FILE: &str = "weights.bpk";
+/// Name of the model card in a saved model directory.
+pub const CARD_FILE: &str = "model.json";
+/// Format tag written in every card.
+pub const CARD_FORMAT: &str = "rpf-model v1";
+
+/// The JSON card saved beside the weights.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelCard {
+    /// Always [`CARD_FORMAT`].
+    pub format: String,
+    /// The variant (also in `config`, repeated for readers of the card).
+    pub variant: Variant,
+    /// Conv widths joined by dashes.
+    pub widths: String,
+    /// `[height, width]` of the images the model takes.
+    pub resolution: [usize; 2],
+    /// Number of scalar parameters.
+    pub parameters: usize,
+    /// blake3 of the parameter values (see the module docs).
+    pub weights_blake3: ContentHash,
+    /// blake3 of the weights file's bytes.
+    pub file_blake3: ContentHash,
+    /// The full configuration.
+    pub config: ModelConfig,
+}
+
+/// Hashes parameters in visiting order: path, shape, f32 LE values.
+struct WeightHasher {
+    hasher: blake3::Hasher,
+    path: Vec<String>,
+    error: Option<String>,
+}
+
+impl ModuleVisitor for WeightHasher {
+    fn enter_module(&mut self, name: &str, _container_type: &str) {
+        self.path.push(name.to_string());
+    }
+
+    fn exit_module(&mut self, _name: &str, _container_type: &str) {
+        self.path.pop();
+    }
+
+    fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+        let tensor = param.val();
+        let name = self.path.join(".");
+        self.hasher.update(&(name.len() as u64).to_le_bytes());
+        self.hasher.update(name.as_bytes());
+        for d in tensor.dims() {
+            self.hasher.update(&(d as u64).to_le_bytes());
+        }
+        match tensor.clone().into_data().try_into_vec::<f32>() {
+            Ok(values) => {
+                for v in values {
+                    self.hasher.update(&v.to_le_bytes());
+                }
+            }
+            Err(e) => self.error = Some(format!("{name}: {e:?}")),
+        }
+    }
+}
+
+fn record_err(path: &Path) -> impl FnOnce(burn::store::RecordError) -> ModelError + '_ {
+    move |e| ModelError::Record {
+        message: e.to_string(),
+        path: path.to_path_buf(),
+    }
+}
+
+impl RpfModel {
+    /// Number of scalar parameters.
+    pub fn parameter_count(&self) -> usize {
+        self.num_params()
+    }
+
+    /// blake3 of the parameter values (see the module docs of `store`).
+    pub fn weights_hash(&self) -> Result<ContentHash, ModelError> {
+        let mut v = WeightHasher {
+            hasher: blake3::Hasher::new_derive_key("rpf model weights v1"),
+            path: Vec::new(),
+            error: None,
+        };
+        self.visit(&mut v);
+        if let Some(e) = v.error {
+            return Err(ModelError::Data(e));
+        }
+        Ok(ContentHash(*v.hasher.finalize().as_bytes()))
+    }
+
+    /// The card describing this model's current weights (needs the weights
+    /// file's hash, so it is made while saving).
+    fn card(&self, file_blake3: ContentHash) -> Result<ModelCard, ModelError> {
+        let c = self.config();
+        Ok(ModelCard {
+            format: CARD_FORMAT.to_string(),
+            variant: c.variant,
+            widths: c.widths_label(),
+            resolution: [c.image_height, c.image_width],
+            parameters: self.parameter_count(),
+            weights_blake3: self.weights_hash()?,
+            file_blake3,
+            config: c.clone(),
+        })
+    }
+
+    /// Save the weights and the card into directory `dir` (created if
+    /// needed). The weights are written first, the card last, so a directory
+    /// with a card always has complete weights.
+    pub fn save(&self, dir: &Path) -> Result<ModelCard, ModelError> {
+        let weights_path = dir.join(WEIGHTS_FILE);
+        let bytes = self
+            .clone()
+            .into_record()
+            .into_bytes()
+            .map_err(record_err(&weights_path))?;
+        let bytes: &[u8] = &bytes;
+        fsio::atomic_write(&weights_path, bytes)?;
+        let card = self.card(ContentHash::of_bytes(bytes))?;
+        let card_path = dir.join(CARD_FILE);
+        let mut json = serde_json::to_vec_pretty(&card).map_err(|e| ModelError::Card {
+            message: e.to_string(),
+            path: card_path.clone(),
+        })?;
+        json.push(b'\n');
+        fsio::atomic_write(&card_path, &json)?;
+        Ok(card)
+    }
+
+    /// Read the card of a saved model.
+    pub fn read_card(dir: &Path) -> Result<ModelCard, ModelError> {
+        let card_path = dir.join(CARD_FILE);
+        let text = fsio::read(&card_path)?;
+        let card: ModelCard = serde_json::from_slice(&text).map_err(|e| ModelError::Card {
+            message: e.to_string(),
+            path: card_path.clone(),
+        })?;
+        if card.format != CARD_FORMAT {
+            return Err(ModelError::Card {
+                message: format!("format {:?}, expected {CARD_FORMAT:?}", card.format),
+                path: card_path,
+            });
+        }
+        Ok(card)
+    }
+
+    /// Load a model saved with [`RpfModel::save`] onto `device`: the card
+    /// gives the config, the weights file is checked against the card's
+    /// file hash, decoded, applied, and the loaded values are checked
+    /// against the card's weights hash.
+    pub fn load(dir: &Path, device: &Device) -> Result<Self, ModelError> {
+        let card = Self::read_card(dir)?;
+        let weights_path = dir.join(WEIGHTS_FILE);
+        let bytes = fsio::read_verified(&weights_path, &card.file_blake3)?;
+        let record = ModuleRecord::from_bytes(Bytes::from_bytes_vec(bytes))
+            .map_err(record_err(&weights_path))?;
+        let model = Self::new(&card.config, device)?
+            .try_load_record(record)
+            .map_err(record_err(&weights_path))?;
+        let found = model.weights_hash()?;
+        if found != card.weights_blake3 {
+            return Err(ModelError::WeightsMismatch {
+                expected: card.weights_blake3,
+                found,
+                path: weights_path,
+            });
+        }
+        Ok(model)
+    }
+}

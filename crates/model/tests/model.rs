@@ -1,0 +1,391 @@
+//! Behaviour of the RPF network: shapes, pointer, gradients, learning,
+//! step-wise = batched, records, determinism.
+
+use burn::module::{Module, ModuleVisitor, Param};
+use burn::tensor::{Device, Tensor, TensorData};
+use rpf_model::synthetic::{SyntheticSpec, synthetic_batch};
+use rpf_model::{
+    EpisodeBatch, ModelConfig, ModelError, PathSpec, RpfModel, Variant, adam, burn, read_weights,
+    train_step,
+};
+
+/// A small network at 16x16 so that the tests run in seconds.
+fn tiny(variant: Variant) -> ModelConfig {
+    ModelConfig {
+        variant,
+        conv_widths: vec![4, 8, 8],
+        image_height: 16,
+        image_width: 16,
+        fc_hidden: 32,
+        feature_dim: 16,
+        memory_dim: 16,
+        mlp_hidden: 24,
+        gru_hidden: 20,
+        seed: 7,
+    }
+}
+
+/// Ragged batch: 5 episodes over 3 shared references, every second one
+/// homing, J = 6, T = 8 with padding.
+fn ragged_batch() -> EpisodeBatch {
+    synthetic_batch(&SyntheticSpec {
+        references: 3,
+        homing_every: 2,
+        ragged: true,
+        seed: 3,
+        ..SyntheticSpec::new(16, 16, 5, 6, 8)
+    })
+    .unwrap()
+}
+
+fn host<const D: usize>(t: Tensor<D>) -> Vec<f32> {
+    t.into_data().try_into_vec::<f32>().unwrap()
+}
+
+fn plain() -> Device {
+    Device::flex()
+}
+
+fn autodiff() -> Device {
+    Device::flex().autodiff()
+}
+
+#[test]
+fn shapes_for_every_variant() {
+    let batch = ragged_batch();
+    for v in Variant::ALL {
+        let model = RpfModel::new(&tiny(v), &plain()).unwrap();
+        let t = model.prepare(&batch).unwrap();
+        let out = model.forward(&t);
+        assert_eq!(out.logits.dims(), [5, 8, 4], "{v}");
+        assert_eq!(out.eta.dims(), [5, 8], "{v}");
+        assert_eq!(out.increments.dims(), [5, 8], "{v}");
+        let loss = model.loss(&out, &t).unwrap();
+        assert_eq!(loss.loss.dims(), [1]);
+        let l = host(loss.loss)[0];
+        assert!(l.is_finite() && l > 0.0, "{v}: loss {l}");
+        assert!((0.0..=1.0).contains(&loss.accuracy));
+        assert_eq!(loss.steps, t.counted_steps());
+        assert!(host(out.logits).iter().all(|x| x.is_finite()), "{v}");
+    }
+}
+
+#[test]
+fn padding_is_never_encoded_and_references_are_shared() {
+    let batch = ragged_batch();
+    let model = RpfModel::new(&tiny(Variant::Rpf), &plain()).unwrap();
+    let t = model.prepare(&batch).unwrap();
+    let m = &batch.memory;
+    let ref_images: usize = m.memory_mask.iter().filter(|&&v| v).count();
+    let obs: usize = batch.step_mask.iter().filter(|&&v| v).count();
+    assert_eq!(t.num_images(), ref_images + obs);
+    let blind = RpfModel::new(&tiny(Variant::NoVisualMemory), &plain()).unwrap();
+    assert_eq!(blind.prepare(&batch).unwrap().num_images(), obs);
+}
+
+#[test]
+fn attention_peaks_at_the_pointer() {
+    let device = plain();
+    let j = 9;
+    let mask = Tensor::<2>::ones([1, j], &device);
+    for k in 0..j {
+        let eta = Tensor::<2>::from_data(TensorData::new(vec![k as f32], [1, 1]), &device);
+        let w = host(read_weights(eta, mask.clone()));
+        let best = (0..j).max_by(|&a, &b| w[a].total_cmp(&w[b])).unwrap();
+        assert_eq!(best, k);
+        assert_eq!(w[k], 1.0);
+        if k + 1 < j {
+            assert!((w[k + 1] - (-1.0f32).exp()).abs() < 1e-6);
+        }
+    }
+    // Padded memory gets no weight.
+    let mask = Tensor::<2>::from_data(TensorData::new(vec![1.0, 1.0, 0.0, 0.0], [1, 4]), &device);
+    let eta = Tensor::<2>::from_data(TensorData::new(vec![2.0f32], [1, 1]), &device);
+    let w = host(read_weights(eta, mask));
+    assert_eq!(&w[2..], &[0.0, 0.0]);
+}
+
+#[test]
+fn increments_lie_in_open_interval_and_are_one_when_constant() {
+    let batch = ragged_batch();
+    for v in [Variant::Rpf, Variant::NoVisualMemory, Variant::NoRecurrence] {
+        let model = RpfModel::new(&tiny(v), &plain()).unwrap();
+        let out = model.forward(&model.prepare(&batch).unwrap());
+        let inc = host(out.increments);
+        assert!(inc.iter().all(|&x| x > 0.0 && x < 2.0), "{v}: {inc:?}");
+        let eta = host(out.eta);
+        for e in 0..5 {
+            assert_eq!(eta[e * 8], 0.0, "eta_1 is the first index");
+            for s in 1..8 {
+                let want = eta[e * 8 + s - 1] + inc[e * 8 + s - 1];
+                assert!((eta[e * 8 + s] - want).abs() < 1e-5);
+            }
+        }
+    }
+    let model = RpfModel::new(&tiny(Variant::ConstantIncrement), &plain()).unwrap();
+    let out = model.forward(&model.prepare(&batch).unwrap());
+    assert!(host(out.increments).iter().all(|&x| x == 1.0));
+    let eta = host(out.eta);
+    for e in 0..5 {
+        for s in 0..8 {
+            assert_eq!(eta[e * 8 + s], s as f32);
+        }
+    }
+}
+
+/// Collects, for every parameter, whether its gradient is present and
+/// non-zero.
+struct GradCheck<'a> {
+    grads: &'a burn::tensor::Gradients,
+    path: Vec<String>,
+    missing: Vec<String>,
+    seen: Vec<String>,
+}
+
+impl ModuleVisitor for GradCheck<'_> {
+    fn enter_module(&mut self, name: &str, _container_type: &str) {
+        self.path.push(name.to_string());
+    }
+
+    fn exit_module(&mut self, _name: &str, _container_type: &str) {
+        self.path.pop();
+    }
+
+    fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+        let path = self.path.join(".");
+        self.seen.push(path.clone());
+        let ok = param
+            .val()
+            .grad(self.grads)
+            .map(|g| host(g.abs().sum())[0] > 0.0)
+            .unwrap_or(false);
+        if !ok {
+            self.missing.push(path);
+        }
+    }
+}
+
+#[test]
+fn every_parameter_receives_a_gradient() {
+    let batch = ragged_batch();
+    for v in Variant::ALL {
+        let model = RpfModel::new(&tiny(v), &autodiff()).unwrap();
+        let t = model.prepare(&batch).unwrap();
+        let loss = model.loss(&model.forward(&t), &t).unwrap();
+        let grads = loss.loss.backward();
+        let mut check = GradCheck {
+            grads: &grads,
+            path: Vec::new(),
+            missing: Vec::new(),
+            seen: Vec::new(),
+        };
+        model.visit(&mut check);
+        assert!(check.seen.len() > 8, "{v}: only {:?}", check.seen);
+        assert!(
+            check.seen.contains(&"phi.convs.0.weight".to_string()),
+            "{:?}",
+            check.seen
+        );
+        assert!(
+            check.missing.is_empty(),
+            "{v}: no gradient for {:?}",
+            check.missing
+        );
+    }
+}
+
+#[test]
+fn overfits_a_handful_of_episodes() {
+    let batch = synthetic_batch(&SyntheticSpec {
+        homing_every: 2,
+        seed: 11,
+        ..SyntheticSpec::new(16, 16, 4, 6, 8)
+    })
+    .unwrap();
+    let mut model = RpfModel::new(&tiny(Variant::Rpf), &autodiff()).unwrap();
+    let mut optimizer = adam();
+    let mut first = None;
+    let mut last = f64::INFINITY;
+    for _ in 0..200 {
+        let (m, stats) = train_step(model, &mut optimizer, &batch, 3e-3).unwrap();
+        model = m;
+        first.get_or_insert(stats.loss);
+        last = stats.loss;
+    }
+    let first = first.unwrap();
+    assert!(last < 0.1 * first, "loss {first} -> {last}");
+}
+
+fn assert_close(a: &[f32], b: &[f32], tol: f32, what: &str) {
+    assert_eq!(a.len(), b.len(), "{what}");
+    for (i, (x, y)) in a.iter().zip(b).enumerate() {
+        assert!(
+            (x - y).abs() <= tol * (1.0 + x.abs()),
+            "{what}[{i}]: {x} vs {y}"
+        );
+    }
+}
+
+#[test]
+fn step_wise_equals_batched() {
+    // Full-length episodes so that every step is a real observation.
+    let batch = synthetic_batch(&SyntheticSpec {
+        references: 2,
+        homing_every: 3,
+        seed: 5,
+        ..SyntheticSpec::new(16, 16, 4, 6, 7)
+    })
+    .unwrap();
+    let (b, t) = (4, 7);
+    let il = 16 * 16 * 3;
+    for v in Variant::ALL {
+        let model = RpfModel::new(&tiny(v), &plain()).unwrap();
+        let out = model.forward(&model.prepare(&batch).unwrap());
+        let logits = host(out.logits);
+        let eta = host(out.eta);
+        let inc = host(out.increments);
+        let mut ctl = model.controller(&batch.memory).unwrap();
+        for s in 0..t {
+            let mut obs = Vec::with_capacity(b * il);
+            for e in 0..b {
+                let o = (e * t + s) * il;
+                obs.extend_from_slice(&batch.observations[o..o + il]);
+            }
+            let step = ctl.step(&obs).unwrap();
+            assert_eq!(step.len(), b);
+            for e in 0..b {
+                let k = e * t + s;
+                assert_close(
+                    &step.logits[e * 4..e * 4 + 4],
+                    &logits[k * 4..k * 4 + 4],
+                    1e-4,
+                    v.name(),
+                );
+                assert_close(&step.eta[e..=e], &eta[k..=k], 1e-4, v.name());
+                assert_close(&step.increment[e..=e], &inc[k..=k], 1e-4, v.name());
+                let p: f32 = step.probabilities[e * 4..e * 4 + 4].iter().sum();
+                assert!((p - 1.0).abs() < 1e-5);
+            }
+        }
+        assert_eq!(ctl.steps_taken(), t);
+        ctl.reset();
+        assert_eq!(ctl.steps_taken(), 0);
+    }
+}
+
+#[test]
+fn save_then_load_gives_identical_outputs() {
+    let dir = tempfile::tempdir().unwrap();
+    let batch = ragged_batch();
+    for v in [Variant::Rpf, Variant::PlainGru, Variant::NearestNeighbour] {
+        let model = RpfModel::new(&tiny(v).with_seed(21), &plain()).unwrap();
+        let path = dir.path().join(v.name());
+        let card = model.save(&path).unwrap();
+        assert_eq!(card.variant, v);
+        assert_eq!(card.widths, "4-8-8");
+        assert_eq!(card.resolution, [16, 16]);
+        assert_eq!(card.parameters, model.parameter_count());
+        let loaded = RpfModel::load(&path, &plain()).unwrap();
+        assert_eq!(loaded.config(), model.config());
+        assert_eq!(loaded.weights_hash().unwrap(), card.weights_blake3);
+        let a = model.forward(&model.prepare(&batch).unwrap());
+        let b = loaded.forward(&loaded.prepare(&batch).unwrap());
+        assert_eq!(host(a.logits), host(b.logits), "{v}");
+        assert_eq!(host(a.eta), host(b.eta), "{v}");
+    }
+    // A damaged weights file is refused.
+    let path = dir.path().join("rpf");
+    let weights = path.join(rpf_model::WEIGHTS_FILE);
+    let mut bytes = std::fs::read(&weights).unwrap();
+    let last = bytes.len() - 1;
+    bytes[last] ^= 1;
+    std::fs::write(&weights, bytes).unwrap();
+    let err = RpfModel::load(&path, &plain()).unwrap_err().to_string();
+    assert!(err.contains("mismatch"), "{err}");
+}
+
+#[test]
+fn same_seed_same_weights_and_outputs() {
+    let batch = ragged_batch();
+    let a = RpfModel::new(&tiny(Variant::Rpf), &plain()).unwrap();
+    let b = RpfModel::new(&tiny(Variant::Rpf), &autodiff()).unwrap();
+    let c = RpfModel::new(&tiny(Variant::Rpf).with_seed(8), &plain()).unwrap();
+    assert_eq!(a.weights_hash().unwrap(), b.weights_hash().unwrap());
+    assert_ne!(a.weights_hash().unwrap(), c.weights_hash().unwrap());
+    let x = host(a.forward(&a.prepare(&batch).unwrap()).logits);
+    let y = host(a.forward(&a.prepare(&batch).unwrap()).logits);
+    let a2 = RpfModel::new(&tiny(Variant::Rpf), &plain()).unwrap();
+    let z = host(a2.forward(&a2.prepare(&batch).unwrap()).logits);
+    assert_eq!(x, y);
+    assert_eq!(x, z);
+    // Equal weights give byte-identical records, whichever device made them.
+    let d1 = tempfile::tempdir().unwrap();
+    let d2 = tempfile::tempdir().unwrap();
+    assert_eq!(
+        a.save(d1.path()).unwrap(),
+        b.valid().save(d2.path()).unwrap()
+    );
+    let w = rpf_model::WEIGHTS_FILE;
+    assert_eq!(
+        std::fs::read(d1.path().join(w)).unwrap(),
+        std::fs::read(d2.path().join(w)).unwrap()
+    );
+}
+
+#[test]
+fn bad_batches_are_refused() {
+    let model = RpfModel::new(&tiny(Variant::Rpf), &plain()).unwrap();
+    let wrong = synthetic_batch(&SyntheticSpec::new(32, 32, 1, 3, 3)).unwrap();
+    assert!(matches!(
+        model.prepare(&wrong),
+        Err(ModelError::Resolution { .. })
+    ));
+
+    let mut batch = EpisodeBatch::new(16, 16, 3, 4);
+    let il = 16 * 16 * 3;
+    assert!(
+        batch
+            .push_reference(&vec![0; 4 * il], &[[0.0; 3]; 4])
+            .is_err(),
+        "too long"
+    );
+    let r = batch
+        .push_reference(&vec![0; 2 * il], &[[0.0; 3]; 2])
+        .unwrap();
+    let path = PathSpec {
+        reference: r,
+        actions: &[3, 4],
+        poses: &[[0.0; 3]; 2],
+        homing_start: None,
+    };
+    assert!(
+        batch.push_episode(path, &vec![0; il], &[8]).is_err(),
+        "action 4"
+    );
+    let path = PathSpec {
+        actions: &[3, 1],
+        ..path
+    };
+    assert!(
+        batch.push_episode(path, &vec![0; il], &[16]).is_err(),
+        "mask bit 4"
+    );
+    batch.push_episode(path, &vec![0; il], &[8]).unwrap();
+    batch.memory.reference_index[0] = 5;
+    assert!(model.prepare(&batch).is_err());
+}
+
+#[test]
+fn variant_configs_differ_in_parameters() {
+    let counts: Vec<usize> = Variant::ALL
+        .iter()
+        .map(|&v| RpfModel::new(&tiny(v), &plain()).unwrap().parameter_count())
+        .collect();
+    assert!(counts.iter().all(|&c| c > 1000), "{counts:?}");
+    assert!(
+        RpfModel::new(&ModelConfig::paper(), &plain())
+            .unwrap()
+            .parameter_count()
+            > 1_000_000
+    );
+}
