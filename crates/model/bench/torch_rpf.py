@@ -12,7 +12,7 @@ probability mass over valid steps), Adam at lr 1e-4, same batch shapes
 
     python3 crates/model/bench/torch_rpf.py --preset all --episodes 8 --iterations 3 --threads 2
 
-Prints `torch model <widths>: N episodes/s` per preset.
+Prints `torch model <widths>: N episodes/s (best step M episodes/s)` per preset.
 """
 
 import argparse
@@ -119,6 +119,7 @@ def bench(preset, episodes, j, steps, size, warmup, iterations):
     gen = torch.Generator().manual_seed(1)
     ref_u8, obs_u8, actions, poses, mask, good, counts = batch(episodes, j, steps, size, gen)
     total = 0.0
+    best = float("inf")
     for i in range(warmup + iterations):
         t0 = time.perf_counter()
         images = torch.cat([to_nchw(ref_u8), to_nchw(obs_u8)], 0)
@@ -130,9 +131,13 @@ def bench(preset, episodes, j, steps, size, warmup, iterations):
         dt = time.perf_counter() - t0
         if i >= warmup:
             total += dt
+            best = min(best, dt)
     per_step = total / iterations
     widths = "-".join(str(w) for w in cfg["widths"])
-    print(f"torch model {widths}: {episodes / per_step:.2f} episodes/s ({per_step:.3f} s/step)")
+    print(
+        f"torch model {widths}: {episodes / per_step:.2f} episodes/s "
+        f"(best step {episodes / best:.2f} episodes/s)"
+    )
 
 
 def main():

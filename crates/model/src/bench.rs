@@ -68,6 +68,9 @@ pub struct BenchReport {
     pub images_per_s: f64,
     /// Mean seconds per training step.
     pub seconds_per_step: f64,
+    /// Seconds of the fastest timed step (the least disturbed by other
+    /// load on a shared machine).
+    pub best_seconds_per_step: f64,
     /// Where the time goes.
     pub phases: PhaseTimes,
     /// The options measured.
@@ -75,12 +78,14 @@ pub struct BenchReport {
 }
 
 impl fmt::Display for BenchReport {
-    /// `model <widths>: N episodes/s`
+    /// `model <widths>: N episodes/s (best step M episodes/s)`
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(
             f,
-            "model {}: {:.2} episodes/s",
-            self.widths, self.episodes_per_s
+            "model {}: {:.2} episodes/s (best step {:.2} episodes/s)",
+            self.widths,
+            self.episodes_per_s,
+            self.options.episodes as f64 / self.best_seconds_per_step
         )
     }
 }
@@ -151,9 +156,22 @@ pub fn bench_training(
     let mut optimizer = crate::adam();
     let mut times = PhaseTimes::default();
     let mut images = 0usize;
+    let mut best = f64::INFINITY;
     let iterations = options.iterations.max(1);
+    // phi alone on the same images, forward + backward, interleaved with
+    // the training steps so that both see the same machine load.
+    let phi_images = model.prepare(&batch)?.images.clone();
     for i in 0..options.warmup + iterations {
         let timed = i >= options.warmup;
+        if let Some(x) = phi_images.clone() {
+            let t0 = Instant::now();
+            let y: Tensor<2> = model.phi().forward(x);
+            let _grads = y.sum().backward();
+            sync(device)?;
+            if timed {
+                times.phi_forward_backward += secs(t0.elapsed());
+            }
+        }
         let t0 = Instant::now();
         let tensors = model.prepare(&batch)?;
         sync(device)?;
@@ -174,20 +192,8 @@ pub fn bench_training(
             times.forward += secs(t2 - t1);
             times.backward += secs(t3 - t2);
             times.optimizer += secs(t4 - t3);
+            best = best.min(secs(t4 - t0));
             images = tensors.num_images();
-        }
-    }
-    // phi alone on the same images, forward + backward.
-    let tensors = model.prepare(&batch)?;
-    if let Some(x) = tensors.images.clone() {
-        for i in 0..options.warmup + iterations {
-            let t0 = Instant::now();
-            let y: Tensor<2> = model.phi().forward(x.clone());
-            let _grads = y.sum().backward();
-            sync(device)?;
-            if i >= options.warmup {
-                times.phi_forward_backward += secs(t0.elapsed());
-            }
         }
     }
     let n = iterations as f64;
@@ -202,6 +208,7 @@ pub fn bench_training(
         episodes_per_s: options.episodes as f64 / step,
         images_per_s: images as f64 / step,
         seconds_per_step: step,
+        best_seconds_per_step: best,
         phases: times,
         options: options.clone(),
     })

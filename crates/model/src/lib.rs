@@ -37,8 +37,8 @@ pub use bench::{BenchOptions, BenchReport, PhaseTimes, bench_training};
 pub use config::{ModelConfig, Variant};
 pub use error::ModelError;
 pub use model::{
-    Encoder, ForwardOutput, LossOutput, Mlp, NearestNeighbour, Phi, Policy, RpfModel, Synthesis,
-    read_weights,
+    Encoder, ForwardOutput, LossOutput, Mlp, NearestNeighbour, PHI_CHUNK_BYTES, Phi, Policy,
+    RpfModel, Synthesis, read_weights,
 };
 pub use step::{Controller, StepOutput};
 pub use store::{CARD_FILE, ModelCard, WEIGHTS_FILE};

@@ -16,6 +16,14 @@ use crate::{EpisodeBatch, ModelConfig, ModelError, Variant};
 /// Large negative logit used to mask entries out of a softmax.
 const MASKED: f32 = 1.0e4;
 
+/// phi runs its convolutions over chunks of images whose first-layer output
+/// is at most this many bytes. On CPU this keeps every temporary of the conv
+/// kernels small enough for the allocator to recycle (big buffers are fresh
+/// `mmap`s that cost a page fault per 4 KiB) and in cache; measured on two
+/// cores it cuts the CPU time of phi's forward + backward by about a fifth.
+/// The fully connected layers then run once over the whole stack.
+pub const PHI_CHUNK_BYTES: usize = 4 << 20;
+
 /// phi: 3x3 conv + 2x2 max-pool + ReLU per layer, then two fully
 /// connected layers. `[N, 3, H, W] -> [N, feature_dim]`.
 #[derive(Module, Debug)]
@@ -49,6 +57,23 @@ impl Phi {
 
     /// Encode a stack of images.
     pub fn forward(&self, images: Tensor<4>) -> Tensor<2> {
+        let [n, _, h, w] = images.dims();
+        let first = self.convs.first().map_or(1, |c| c.weight.dims()[0]);
+        let chunk = (PHI_CHUNK_BYTES / (first * h * w * 4)).max(1);
+        let x = if n <= chunk {
+            self.convolve(images)
+        } else {
+            let parts = (0..n)
+                .step_by(chunk)
+                .map(|s| self.convolve(images.clone().narrow(0, s, chunk.min(n - s))))
+                .collect();
+            Tensor::cat(parts, 0)
+        };
+        self.fc2.forward(relu(self.fc1.forward(x)))
+    }
+
+    /// The convolutional stack, flattened: `[n, 3, H, W] -> [n, C h w]`.
+    fn convolve(&self, images: Tensor<4>) -> Tensor<2> {
         let pool = MaxPoolOptions::new([2, 2]);
         let mut x = images;
         for conv in &self.convs {
@@ -57,8 +82,7 @@ impl Phi {
             x = relu(max_pool2d(conv.forward(x), pool.clone()));
         }
         let [n, c, h, w] = x.dims();
-        let x = x.reshape([n, c * h * w]);
-        self.fc2.forward(relu(self.fc1.forward(x)))
+        x.reshape([n, c * h * w])
     }
 }
 

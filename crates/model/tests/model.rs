@@ -389,3 +389,28 @@ fn variant_configs_differ_in_parameters() {
             > 1_000_000
     );
 }
+
+#[test]
+fn phi_of_a_chunked_stack_equals_phi_of_each_image() {
+    // A first layer of 256 channels at 64x64 is 4 MiB per image: phi then
+    // convolves one image at a time.
+    let config = ModelConfig {
+        conv_widths: vec![256, 8, 8, 8, 8],
+        image_height: 64,
+        image_width: 64,
+        ..tiny(Variant::Rpf)
+    };
+    assert!(256 * 64 * 64 * 4 >= rpf_model::PHI_CHUNK_BYTES);
+    let device = plain();
+    let model = RpfModel::new(&config, &device).unwrap();
+    let x = Tensor::<4>::random(
+        [3, 3, 64, 64],
+        burn::tensor::Distribution::Uniform(-0.5, 0.5),
+        &device,
+    );
+    let all = host(model.phi().forward(x.clone()));
+    for i in 0..3 {
+        let one = host(model.phi().forward(x.clone().narrow(0, i, 1)));
+        assert_close(&all[i * 16..(i + 1) * 16], &one, 1e-5, "phi");
+    }
+}
