@@ -400,7 +400,7 @@ fn phi_of_a_chunked_stack_equals_phi_of_each_image() {
         image_width: 64,
         ..tiny(Variant::Rpf)
     };
-    assert!(256 * 64 * 64 * 4 >= rpf_model::PHI_CHUNK_BYTES);
+    const { assert!(256 * 64 * 64 * 4 >= rpf_model::PHI_CHUNK_BYTES) };
     let device = plain();
     let model = RpfModel::new(&config, &device).unwrap();
     let x = Tensor::<4>::random(
