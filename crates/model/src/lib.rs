@@ -41,7 +41,7 @@ pub use model::{
     RpfModel, Synthesis, read_weights,
 };
 pub use step::{Controller, StepOutput};
-pub use store::{CARD_FILE, ModelCard, WEIGHTS_FILE};
+pub use store::{CARD_FILE, CARD_FORMAT, ModelCard, WEIGHTS_FILE};
 pub use train::{TrainStats, adam, train_step};
 
 /// The burn API this crate is written against, re-exported so that users
