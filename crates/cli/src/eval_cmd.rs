@@ -92,7 +92,9 @@ fn make_policy(name: &str) -> Result<Box<dyn EvalPolicy>> {
         "open-loop" => Box::new(policies::OpenLoop),
         "servoing" => Box::new(rpf_eval::baselines::ServoingPolicy::default()),
         "reconstruct" => Box::new(rpf_eval::baselines::ReconstructPolicy::default()),
-        other => bail!("unknown policy {other:?} (expected expert, open-loop, servoing or reconstruct)"),
+        other => {
+            bail!("unknown policy {other:?} (expected expert, open-loop, servoing or reconstruct)")
+        }
     })
 }
 

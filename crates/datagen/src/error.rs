@@ -16,17 +16,6 @@ pub enum DatagenError {
         #[source]
         source: std::io::Error,
     },
-    /// Parquet encoding or decoding failed, or a shard is malformed.
-    #[error("bad shard: {message}: {}", path.display())]
-    Parquet {
-        /// What is wrong.
-        message: String,
-        /// The shard file.
-        path: PathBuf,
-    },
-    /// Records do not fit the schema.
-    #[error("episode data does not fit the shard schema: {0}")]
-    Schema(String),
     /// A file on disk does not match its manifest entry.
     #[error("content hash mismatch: expected {expected}, found {found}: {}", path.display())]
     HashMismatch {
@@ -59,6 +48,9 @@ pub enum DatagenError {
         /// What failed.
         message: String,
     },
+    /// A shard or manifest could not be read or written.
+    #[error(transparent)]
+    Shard(#[from] rpf_shards::ShardError),
     /// A scene could not be loaded.
     #[error(transparent)]
     Scene(#[from] rpf_scenes::SceneError),

@@ -3,11 +3,9 @@
 
 pub mod config;
 pub mod error;
-pub mod manifest;
 pub mod policy;
 pub mod rollout;
 pub mod run;
-pub mod shard;
 
 pub use error::DatagenError;
-pub use shard::{EpisodeRecord, ShardReader};
+pub use rpf_shards::{self as shards, EpisodeRecord, ShardReader, manifest, shard};

@@ -1,6 +1,6 @@
 //! Parquet round trips of episode records.
 
-use rpf_datagen::shard::{self, EpisodeRecord, ShardReader, WriteOptions, meta_keys};
+use rpf_shards::shard::{self, EpisodeRecord, ShardReader, WriteOptions, meta_keys};
 
 fn record(i: u64, j: usize, t: usize) -> EpisodeRecord {
     let (h, w) = (4u16, 6u16);

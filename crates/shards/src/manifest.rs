@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 use rpf_core::ContentHash;
 use serde::{Deserialize, Serialize};
 
-use crate::error::DatagenError;
+use crate::error::ShardError;
 
 /// Manifest format version.
 pub const MANIFEST_FORMAT: u32 = 1;
@@ -77,16 +77,16 @@ impl DatasetManifest {
     }
 
     /// Read a manifest.
-    pub fn read(path: &Path) -> Result<Self, DatagenError> {
+    pub fn read(path: &Path) -> Result<Self, ShardError> {
         let bytes = rpf_core::fsio::read(path)?;
         let m: DatasetManifest =
-            serde_json::from_slice(&bytes).map_err(|e| DatagenError::Invalid {
+            serde_json::from_slice(&bytes).map_err(|e| ShardError::Invalid {
                 what: "dataset manifest",
                 message: e.to_string(),
                 path: path.to_path_buf(),
             })?;
         if m.format != MANIFEST_FORMAT {
-            return Err(DatagenError::Invalid {
+            return Err(ShardError::Invalid {
                 what: "dataset manifest",
                 message: format!(
                     "format {} is not supported (expected {MANIFEST_FORMAT})",
@@ -98,7 +98,7 @@ impl DatasetManifest {
         let mut seen = BTreeMap::new();
         for s in &m.shards {
             if let Some(prev) = seen.insert(s.index, s.key) {
-                return Err(DatagenError::Invalid {
+                return Err(ShardError::Invalid {
                     what: "dataset manifest",
                     message: format!(
                         "shard index {} appears twice ({} and {})",
@@ -114,7 +114,7 @@ impl DatasetManifest {
     }
 
     /// Write atomically.
-    pub fn write(&self, path: &Path) -> Result<(), DatagenError> {
+    pub fn write(&self, path: &Path) -> Result<(), ShardError> {
         rpf_core::fsio::atomic_write(path, &self.to_json())?;
         Ok(())
     }

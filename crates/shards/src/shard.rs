@@ -23,7 +23,7 @@ use parquet::file::metadata::KeyValue;
 use parquet::file::properties::{EnabledStatistics, WriterProperties};
 use parquet::schema::types::ColumnPath;
 
-use crate::error::DatagenError;
+use crate::error::ShardError;
 
 /// Version of the shard schema; part of every shard key.
 pub const SCHEMA_VERSION: u32 = 1;
@@ -194,14 +194,14 @@ pub fn schema() -> SchemaRef {
 fn offsets(
     rows: &[EpisodeRecord],
     len: impl Fn(&EpisodeRecord) -> usize,
-) -> Result<OffsetBuffer<i32>, DatagenError> {
+) -> Result<OffsetBuffer<i32>, ShardError> {
     let mut o = Vec::with_capacity(rows.len() + 1);
     let mut acc: i64 = 0;
     o.push(0i32);
     for r in rows {
         acc += len(r) as i64;
         let v = i32::try_from(acc).map_err(|_| {
-            DatagenError::Schema(
+            ShardError::Schema(
                 "row group too large for 32-bit offsets; lower row_group_episodes".into(),
             )
         })?;
@@ -213,7 +213,7 @@ fn offsets(
 fn u8_list(
     rows: &[EpisodeRecord],
     get: impl Fn(&EpisodeRecord) -> &[u8],
-) -> Result<ArrayRef, DatagenError> {
+) -> Result<ArrayRef, ShardError> {
     let off = offsets(rows, |r| get(r).len())?;
     let values: Vec<u8> = rows.iter().flat_map(|r| get(r).iter().copied()).collect();
     Ok(Arc::new(ListArray::new(
@@ -236,7 +236,7 @@ fn pose_array(values: Vec<f32>) -> FixedSizeListArray {
 fn pose_list(
     rows: &[EpisodeRecord],
     get: impl Fn(&EpisodeRecord) -> &[[f32; 3]],
-) -> Result<ArrayRef, DatagenError> {
+) -> Result<ArrayRef, ShardError> {
     let off = offsets(rows, |r| get(r).len())?;
     let values: Vec<f32> = rows
         .iter()
@@ -253,7 +253,7 @@ fn pose_list(
 fn binary(
     rows: &[EpisodeRecord],
     get: impl Fn(&EpisodeRecord) -> &[u8],
-) -> Result<ArrayRef, DatagenError> {
+) -> Result<ArrayRef, ShardError> {
     let off = offsets(rows, |r| get(r).len())?;
     let mut values = Vec::with_capacity(off.last() as usize);
     for r in rows {
@@ -263,9 +263,9 @@ fn binary(
 }
 
 /// Build one record batch from episodes.
-pub fn to_batch(rows: &[EpisodeRecord]) -> Result<RecordBatch, DatagenError> {
+pub fn to_batch(rows: &[EpisodeRecord]) -> Result<RecordBatch, ShardError> {
     for r in rows {
-        r.check().map_err(DatagenError::Schema)?;
+        r.check().map_err(ShardError::Schema)?;
     }
     let f64x3 = |get: fn(&EpisodeRecord) -> [f64; 3]| -> ArrayRef {
         let v: Vec<f64> = rows.iter().flat_map(get).collect();
@@ -329,7 +329,7 @@ pub fn to_batch(rows: &[EpisodeRecord]) -> Result<RecordBatch, DatagenError> {
             ))
         },
     ];
-    RecordBatch::try_new(schema(), columns).map_err(|e| DatagenError::Schema(e.to_string()))
+    RecordBatch::try_new(schema(), columns).map_err(|e| ShardError::Schema(e.to_string()))
 }
 
 /// Options of the Parquet writer.
@@ -354,8 +354,8 @@ impl Default for WriteOptions {
     }
 }
 
-fn parquet_err(path: &Path) -> impl Fn(parquet::errors::ParquetError) -> DatagenError + '_ {
-    move |e| DatagenError::Parquet {
+fn parquet_err(path: &Path) -> impl Fn(parquet::errors::ParquetError) -> ShardError + '_ {
+    move |e| ShardError::Parquet {
         message: e.to_string(),
         path: path.to_path_buf(),
     }
@@ -366,7 +366,7 @@ pub fn encode(
     rows: &[EpisodeRecord],
     opts: &WriteOptions,
     label: &Path,
-) -> Result<Vec<u8>, DatagenError> {
+) -> Result<Vec<u8>, ShardError> {
     let mut kv = vec![
         KeyValue::new(meta_keys::SCHEMA.to_string(), SCHEMA_VERSION.to_string()),
         KeyValue::new(
@@ -409,11 +409,11 @@ fn col<'a, T: 'static>(
     batch: &'a RecordBatch,
     name: &str,
     path: &Path,
-) -> Result<&'a T, DatagenError> {
+) -> Result<&'a T, ShardError> {
     batch
         .column_by_name(name)
         .and_then(|c| c.as_any().downcast_ref::<T>())
-        .ok_or_else(|| DatagenError::Parquet {
+        .ok_or_else(|| ShardError::Parquet {
             message: format!("column {name:?} is missing or has the wrong type"),
             path: path.to_path_buf(),
         })
@@ -456,7 +456,7 @@ fn fsl_f64(a: &FixedSizeListArray, i: usize) -> [f64; 3] {
 }
 
 /// Decode the episodes of one record batch.
-pub fn from_batch(batch: &RecordBatch, path: &Path) -> Result<Vec<EpisodeRecord>, DatagenError> {
+pub fn from_batch(batch: &RecordBatch, path: &Path) -> Result<Vec<EpisodeRecord>, ShardError> {
     let episode = col::<UInt64Array>(batch, "episode", path)?;
     let scene_id = col::<StringArray>(batch, "scene_id", path)?;
     let scene_hash = col::<StringArray>(batch, "scene_hash", path)?;
@@ -517,7 +517,7 @@ pub fn from_batch(batch: &RecordBatch, path: &Path) -> Result<Vec<EpisodeRecord>
             poses: list_pose(poses, i),
             collisions: coll,
         };
-        r.check().map_err(|m| DatagenError::Parquet {
+        r.check().map_err(|m| ShardError::Parquet {
             message: m,
             path: path.to_path_buf(),
         })?;
@@ -547,8 +547,8 @@ impl std::fmt::Debug for ShardReader {
 
 impl ShardReader {
     /// Open a shard; checks the schema version.
-    pub fn open(path: &Path) -> Result<Self, DatagenError> {
-        let file = File::open(path).map_err(|e| DatagenError::Io {
+    pub fn open(path: &Path) -> Result<Self, ShardError> {
+        let file = File::open(path).map_err(|e| ShardError::Io {
             op: "opening shard",
             path: path.to_path_buf(),
             source: e,
@@ -556,7 +556,7 @@ impl ShardReader {
         Self::from_file(file, path)
     }
 
-    fn from_file(file: File, path: &Path) -> Result<Self, DatagenError> {
+    fn from_file(file: File, path: &Path) -> Result<Self, ShardError> {
         let builder = ParquetRecordBatchReaderBuilder::try_new(file).map_err(parquet_err(path))?;
         let md = builder.metadata().clone();
         let metadata: Vec<(String, String)> = md
@@ -573,7 +573,7 @@ impl ShardReader {
             .find(|(k, _)| k == meta_keys::SCHEMA)
             .map(|(_, v)| v.as_str());
         if version != Some(SCHEMA_VERSION.to_string().as_str()) {
-            return Err(DatagenError::Parquet {
+            return Err(ShardError::Parquet {
                 message: format!("schema version {version:?} is not {SCHEMA_VERSION}"),
                 path: path.to_path_buf(),
             });
@@ -607,13 +607,13 @@ impl ShardReader {
 }
 
 impl Iterator for ShardReader {
-    type Item = Result<Vec<EpisodeRecord>, DatagenError>;
+    type Item = Result<Vec<EpisodeRecord>, ShardError>;
 
     fn next(&mut self) -> Option<Self::Item> {
         let batch = self.inner.next()?;
         Some(
             batch
-                .map_err(|e| DatagenError::Parquet {
+                .map_err(|e| ShardError::Parquet {
                     message: e.to_string(),
                     path: self.path.clone(),
                 })
@@ -623,7 +623,7 @@ impl Iterator for ShardReader {
 }
 
 /// Read every episode of a shard.
-pub fn read_all(path: &Path) -> Result<Vec<EpisodeRecord>, DatagenError> {
+pub fn read_all(path: &Path) -> Result<Vec<EpisodeRecord>, ShardError> {
     let mut out = Vec::new();
     for chunk in ShardReader::open(path)? {
         out.extend(chunk?);
