@@ -41,9 +41,12 @@ enum EvalCommand {
         /// Eval manifest.
         #[arg(long)]
         manifest: PathBuf,
-        /// Policy: expert, open-loop, servoing, reconstruct.
+        /// Policy: expert, open-loop, servoing, reconstruct, rpf (any variant; needs --checkpoint).
         #[arg(long)]
         policy: String,
+        /// Saved model directory for learned policies.
+        #[arg(long)]
+        checkpoint: Option<PathBuf>,
         /// Results directory.
         #[arg(long, default_value = "results")]
         out: PathBuf,
@@ -74,6 +77,9 @@ enum EvalCommand {
         /// Comma-separated policies.
         #[arg(long, default_value = "open-loop,expert")]
         policies: String,
+        /// Saved model directory for a learned policy in --policies.
+        #[arg(long)]
+        checkpoint: Option<PathBuf>,
         /// Roll-outs per policy.
         #[arg(long, default_value_t = 5)]
         rollouts: usize,
@@ -84,6 +90,21 @@ enum EvalCommand {
         #[arg(long, default_value = "datasets/scenes")]
         scenes: PathBuf,
     },
+}
+
+fn make_policy_with(name: &str, checkpoint: Option<&Path>) -> Result<Box<dyn EvalPolicy>> {
+    if name == "rpf" || name.starts_with("rpf-") {
+        let Some(dir) = checkpoint else {
+            bail!("policy {name} needs --checkpoint DIR (a saved model directory)");
+        };
+        let p = rpf_eval::RpfPolicy::load(dir)
+            .with_context(|| format!("loading model {}", dir.display()))?;
+        if name != "rpf" && p.name() != name {
+            bail!("{} holds a {} model, not {name}", dir.display(), p.name());
+        }
+        return Ok(Box::new(p));
+    }
+    make_policy(name)
 }
 
 fn make_policy(name: &str) -> Result<Box<dyn EvalPolicy>> {
@@ -147,6 +168,7 @@ pub fn run(args: EvalArgs) -> Result<()> {
         EvalCommand::Run {
             manifest,
             policy,
+            checkpoint,
             out,
             scenes: root,
             resamples,
@@ -154,7 +176,7 @@ pub fn run(args: EvalArgs) -> Result<()> {
             let m = EvalManifest::read(&manifest)
                 .with_context(|| format!("reading eval manifest {}", manifest.display()))?;
             let scenes = scenes::resolve_all(&m, &root, &manifest)?;
-            let p = make_policy(&policy)?;
+            let p = make_policy_with(&policy, checkpoint.as_deref())?;
             let n = m.episodes.iter().filter(|e| p.supports(&e.episode)).count();
             let bar = progress_bar(n as u64, &format!("{} on {}", p.name(), m.name));
             let t0 = std::time::Instant::now();
@@ -194,10 +216,19 @@ pub fn run(args: EvalArgs) -> Result<()> {
             manifest,
             episode,
             policies,
+            checkpoint,
             rollouts,
             out,
             scenes: root,
-        } => trajectories(&manifest, episode, &policies, rollouts, &out, &root)?,
+        } => trajectories(
+            &manifest,
+            episode,
+            &policies,
+            checkpoint.as_deref(),
+            rollouts,
+            &out,
+            &root,
+        )?,
     }
     Ok(())
 }
@@ -245,6 +276,7 @@ fn trajectories(
     manifest: &Path,
     episode: usize,
     policies: &str,
+    checkpoint: Option<&Path>,
     rollouts: usize,
     out: &Path,
     root: &Path,
@@ -258,7 +290,7 @@ fn trajectories(
         .with_context(|| format!("episode {episode} is not in {}", manifest.display()))?;
     let mut runs = Vec::new();
     for name in policies.split(',').map(str::trim).filter(|s| !s.is_empty()) {
-        let p = make_policy(name)?;
+        let p = make_policy_with(name, checkpoint)?;
         if !p.supports(&e.episode) {
             continue;
         }

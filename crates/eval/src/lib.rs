@@ -5,6 +5,7 @@
 pub mod baselines;
 pub mod error;
 pub mod freeze;
+pub mod learned;
 pub mod manifest;
 pub mod policies;
 pub mod policy;
@@ -14,5 +15,6 @@ pub mod scenes;
 
 pub use baselines::{ReconstructConfig, ReconstructPolicy, ServoingConfig, ServoingPolicy};
 pub use error::EvalError;
+pub use learned::RpfPolicy;
 pub use manifest::EvalManifest;
 pub use policy::{Actor, EpisodeContext, EvalPolicy, Memory, StepObs, WorldView};

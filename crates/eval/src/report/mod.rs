@@ -26,7 +26,7 @@ pub fn policy_style(name: &str) -> (String, Color, u32) {
         "rpf-no-visual-memory" => ("RPF (no visual mem.)".into(), [148, 103, 189], 3),
         "rpf-no-recurrence" => ("RPF (no recurrence)".into(), [140, 86, 75], 4),
         "rpf-constant-increment" => ("RPF (const. increment)".into(), [227, 119, 194], 5),
-        "rpf-gru" => ("GRU".into(), [188, 189, 34], 6),
+        "rpf-plain-gru" => ("GRU (no sequential memory)".into(), [188, 189, 34], 6),
         "rpf-nearest-neighbour" => ("Trained NN".into(), [23, 190, 207], 7),
         "rpf" => ("RPF".into(), [214, 39, 40], 8),
         "expert" => ("Expert".into(), [110, 110, 110], 9),
