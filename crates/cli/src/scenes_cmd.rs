@@ -120,6 +120,18 @@ enum BenchCommand {
         #[arg(long, default_value_t = 2.0)]
         seconds: f64,
     },
+    /// RPF training-step throughput (forward + backward + Adam).
+    Model {
+        /// Widths preset: default, paper or all.
+        #[arg(long, default_value = "all")]
+        preset: String,
+        /// Episodes per batch (J = 30, T = 40, 64x64).
+        #[arg(long, default_value_t = 8)]
+        episodes: usize,
+        /// Timed steps.
+        #[arg(long, default_value_t = 3)]
+        iterations: usize,
+    },
     /// End-to-end dataset making throughput.
     Datagen(crate::datagen_cmd::BenchDatagenArgs),
     /// Expert search, geodesic fields and episode sampling throughput.
@@ -311,6 +323,30 @@ pub fn bench(args: BenchArgs) -> Result<()> {
         }
         BenchCommand::Expert(a) => crate::episode_cmd::bench_expert(a)?,
         BenchCommand::Datagen(a) => crate::datagen_cmd::bench(a)?,
+        BenchCommand::Model {
+            preset,
+            episodes,
+            iterations,
+        } => {
+            use rpf_model::{BenchOptions, ModelConfig, bench_training};
+            let presets = match preset.as_str() {
+                "default" => vec![ModelConfig::default()],
+                "paper" => vec![ModelConfig::paper()],
+                "all" => vec![ModelConfig::default(), ModelConfig::paper()],
+                other => bail!("unknown preset {other:?} (expected default, paper or all)"),
+            };
+            let options = BenchOptions {
+                episodes,
+                iterations,
+                ..BenchOptions::default()
+            };
+            let device = rpf_model::burn::tensor::Device::flex().autodiff();
+            for config in presets {
+                let report = bench_training(&config, &options, &device)?;
+                println!("{report}");
+                println!("{}", report.breakdown());
+            }
+        }
         BenchCommand::Render { houses, seconds } => {
             let scenes: Vec<_> = (0..houses)
                 .map(|i| {
