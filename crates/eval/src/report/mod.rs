@@ -82,6 +82,11 @@ fn order(policies: &BTreeMap<String, EvalResults>) -> Vec<&String> {
     v
 }
 
+/// Picks one statistic of an aggregate (by reference).
+type MetricRef = fn(&Aggregate) -> &Estimate;
+/// Picks one statistic of an aggregate (by value).
+type MetricOf = fn(&Aggregate) -> Estimate;
+
 fn fmt_est(e: &Estimate) -> String {
     format!("{:.3} <sub>[{:.2}, {:.2}]</sub>", e.value, e.lo, e.hi)
 }
@@ -118,7 +123,7 @@ pub fn base_table(all: &BTreeMap<String, BTreeMap<String, EvalResults>>) -> Stri
             let _ = write!(s, " |");
         }
         let _ = writeln!(s);
-        let rows: [(&str, fn(&Aggregate) -> &Estimate); 3] = [
+        let rows: [(&str, MetricRef); 3] = [
             ("Success rate ↑", |a| &a.success),
             ("SPL ↑", |a| &a.spl),
             ("Median normalised distance ↓", |a| {
@@ -355,7 +360,7 @@ fn base_value(axis: Axis) -> Option<f64> {
 pub fn sweep_figure(
     all: &BTreeMap<String, BTreeMap<String, EvalResults>>,
 ) -> Option<(String, image::RgbImage)> {
-    let metrics: [(&str, fn(&Aggregate) -> Estimate, (f64, f64)); 3] = [
+    let metrics: [(&str, MetricOf, (f64, f64)); 3] = [
         ("Success rate", |a| a.success, (0.0, 1.0)),
         ("SPL", |a| a.spl, (0.0, 1.0)),
         (
