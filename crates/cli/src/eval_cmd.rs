@@ -56,6 +56,9 @@ enum EvalCommand {
         /// Bootstrap resamples of the confidence intervals.
         #[arg(long, default_value_t = 1000)]
         resamples: u32,
+        /// Run even if results for this manifest, policy and weights exist.
+        #[arg(long)]
+        force: bool,
     },
     /// Write the base table (Markdown) and the sweep plots (PNG, SVG) from results.
     Report {
@@ -172,15 +175,36 @@ pub fn run(args: EvalArgs) -> Result<()> {
             out,
             scenes: root,
             resamples,
+            force,
         } => {
             let m = EvalManifest::read(&manifest)
                 .with_context(|| format!("reading eval manifest {}", manifest.display()))?;
             let scenes = scenes::resolve_all(&m, &root, &manifest)?;
             let p = make_policy_with(&policy, checkpoint.as_deref())?;
+            let bootstrap = BootstrapConfig { resamples, seed: 0 };
+            let key = run::results_key(&m.hash(), p.as_ref());
+            let stem = format!("{}-{}", p.name(), key.short(12));
+            let (json, jsonl) = (
+                out.join(&m.name).join(format!("{stem}.json")),
+                out.join(&m.name).join(format!("{stem}.episodes.jsonl")),
+            );
+            if !force
+                && let (Ok(r), Ok(e)) = (run::read_results(&json), run::read_episodes(&jsonl))
+                && r.key == key
+                && r.bootstrap == bootstrap
+                && e.len() == m.episodes.iter().filter(|x| p.supports(&x.episode)).count()
+            {
+                println!(
+                    "{} on {}: skipped, results for this manifest, policy and weights exist: {}",
+                    p.name(),
+                    m.name,
+                    json.display()
+                );
+                return Ok(());
+            }
             let n = m.episodes.iter().filter(|e| p.supports(&e.episode)).count();
             let bar = progress_bar(n as u64, &format!("{} on {}", p.name(), m.name));
             let t0 = std::time::Instant::now();
-            let bootstrap = BootstrapConfig { resamples, seed: 0 };
             let (results, episodes) =
                 run::evaluate(&m, &scenes, p.as_ref(), &bootstrap, &|| bar.inc(1)).with_context(
                     || format!("evaluating {} on {}", p.name(), manifest.display()),
