@@ -1,0 +1,91 @@
+//! The whole pipeline at a tiny size, through the `rpf` binary as a user
+//! runs it: datagen (with the houses it needs), verification, training,
+//! freezing an evaluation, replaying it with the trained model and a
+//! baseline, and the report. Every stage's outputs must exist, verify, and
+//! replay identically.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+/// Run `rpf args...` in `dir`; panics with its output unless it succeeds.
+fn rpf(dir: &Path, args: &[&str]) -> String {
+    let out = Command::new(env!("CARGO_BIN_EXE_rpf"))
+        .args(args)
+        .current_dir(dir)
+        .env("RUST_BACKTRACE", "0")
+        .output()
+        .expect("the rpf binary runs");
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(out.status.success(), "rpf {} failed:\n{text}", args.join(" "));
+    text
+}
+
+fn read(p: &Path) -> Vec<u8> {
+    std::fs::read(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
+#[test]
+fn the_whole_pipeline_runs_verifies_and_replays_identically() {
+    let t = tempfile::tempdir().unwrap();
+    let d = t.path();
+    let datagen_cfg = repo().join("configs/datagen/tiny.toml");
+    let train_cfg = repo().join("configs/train/tiny.toml");
+    let (datagen_cfg, train_cfg) = (datagen_cfg.to_str().unwrap(), train_cfg.to_str().unwrap());
+
+    // Data: houses are generated on demand, shards and manifest written.
+    let out = rpf(d, &["datagen", "--config", datagen_cfg]);
+    assert!(out.contains("2 shards built"), "{out}");
+    let manifest = d.join("manifests/datasets/tiny.json");
+    assert!(manifest.is_file());
+    assert!(d.join("datasets/scenes/train/train-0000/scene.toml").is_file());
+    let out = rpf(d, &["datagen", "verify", "--manifest", "manifests/datasets/tiny.json"]);
+    assert!(out.contains("all verify"), "{out}");
+    let before = read(&manifest);
+    let out = rpf(d, &["datagen", "--config", datagen_cfg]);
+    assert!(out.contains("0 shards built, 2 skipped"), "{out}");
+    assert_eq!(read(&manifest), before, "a rerun rewrites the same manifest");
+
+    // Training.
+    rpf(d, &["train", "--config", train_cfg, "--out", "runs/tiny"]);
+    let model = d.join("runs/tiny/model");
+    assert!(model.join("model.json").is_file() && model.join("weights.bpk").is_file());
+    let metrics = String::from_utf8(read(&d.join("runs/tiny/metrics.jsonl"))).unwrap();
+    assert!(metrics.lines().count() >= 8, "{metrics}");
+    assert!(metrics.lines().all(|l| l.contains("\"loss\"")));
+
+    // Evaluation: freeze a suite at the model's resolution, replay it twice.
+    let out = rpf(d, &["eval", "freeze", "--suite", "tiny", "--resolution", "32", "--out", "manifests/eval"]);
+    assert!(out.contains("12 episodes"), "{out}");
+    let m = "manifests/eval/tiny.json";
+    for dir in ["results-a", "results-b"] {
+        rpf(d, &["eval", "run", "--manifest", m, "--policy", "rpf", "--checkpoint", "runs/tiny/model", "--out", dir]);
+    }
+    rpf(d, &["eval", "run", "--manifest", m, "--policy", "open-loop", "--out", "results-a"]);
+    let files = |dir: &str| {
+        let mut v: Vec<PathBuf> = std::fs::read_dir(d.join(dir).join("tiny")).unwrap().map(|e| e.unwrap().path()).collect();
+        v.sort();
+        v
+    };
+    let rpf_files: Vec<PathBuf> = files("results-b");
+    assert_eq!(rpf_files.len(), 2, "{rpf_files:?}");
+    for f in &rpf_files {
+        let twin = d.join("results-a/tiny").join(f.file_name().unwrap());
+        assert!(read(f) == read(&twin), "{} replays identically", f.display());
+    }
+    assert_eq!(files("results-a").len(), 4);
+    let out = rpf(d, &["eval", "run", "--manifest", m, "--policy", "open-loop", "--out", "results-a"]);
+    assert!(out.contains("skipped"), "{out}");
+
+    // Report.
+    rpf(d, &["eval", "report", "--results", "results-a", "--out", "results-a/report"]);
+    let report = String::from_utf8(read(&d.join("results-a/report/report.md"))).unwrap();
+    assert!(report.contains("### tiny") && report.contains("RPF") && report.contains("Open Loop"), "{report}");
+}
