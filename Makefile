@@ -9,12 +9,13 @@ TRAIN_HOUSES ?= 8
 VAL_HOUSES ?= 2
 TEST_HOUSES ?= 4
 
-.PHONY: all build scenes datagen paper-data test lint fmt bench clean-data
+.PHONY: all build scenes datagen train paper-data paper-train test lint fmt bench clean-data
 
-all: scenes datagen
+all: scenes datagen train
 
+# The commit goes into every run's record (rpf-train's code version).
 build:
-	$(CARGO) build --release --locked -p rpf
+	RPF_GIT_DESCRIBE="$$(git describe --always --dirty 2>/dev/null)" $(CARGO) build --release --locked -p rpf
 
 $(RPF): build
 
@@ -28,10 +29,17 @@ datagen: scenes
 	$(RPF) datagen --config configs/datagen/default.toml
 	$(RPF) datagen --config configs/datagen/default-val.toml
 
+# Training (resumes an interrupted run; a finished one is left as it is).
+train: datagen
+	$(RPF) train --config configs/train/default.toml --out runs/default --resume
+
 # Full-scale data (see configs/datagen/paper*.toml).
 paper-data: build
 	$(RPF) datagen --config configs/datagen/paper.toml
 	$(RPF) datagen --config configs/datagen/paper-val.toml
+
+paper-train: paper-data
+	$(RPF) train --config configs/train/paper.toml --out runs/paper --resume
 
 test:
 	$(CARGO) test --workspace --release --locked

@@ -10,6 +10,7 @@ use rpf_datagen::manifest::{DatasetManifest, ShardStatus};
 use rpf_datagen::policy::Behaviour;
 use rpf_datagen::run::{self, RunOptions};
 
+use crate::dagger::CheckpointPolicy;
 use crate::scenes_cmd::progress_bar;
 
 /// Make, check and assemble training datasets.
@@ -32,6 +33,55 @@ struct Locations {
     manifests: PathBuf,
 }
 
+/// The behaviour policy of the roll-outs.
+#[derive(Debug, Args)]
+struct PolicyArgs {
+    /// Saved model directory (e.g. RUN_DIR/model of `rpf train`) that drives
+    /// the roll-outs, mixed with the expert by --beta (a DAgger round). Its
+    /// weights hash and beta are part of the shard keys.
+    #[arg(long, value_name = "MODEL_DIR")]
+    policy_checkpoint: Option<PathBuf>,
+    /// Probability that the expert acts at a step when --policy-checkpoint is given.
+    #[arg(long, default_value_t = 0.5, requires = "policy_checkpoint")]
+    beta: f64,
+    /// Dataset name instead of the config's (e.g. `default-dagger1`), so a
+    /// DAgger round gets its own shards directory and manifest.
+    #[arg(long)]
+    name: Option<String>,
+}
+
+impl PolicyArgs {
+    fn load(&self, cfg: &mut DatagenConfig) -> Result<Option<CheckpointPolicy>> {
+        if let Some(n) = &self.name {
+            cfg.name = n.clone();
+        }
+        if !(0.0..=1.0).contains(&self.beta) {
+            bail!("--beta {} must be a probability in [0, 1]", self.beta);
+        }
+        let Some(dir) = &self.policy_checkpoint else {
+            return Ok(None);
+        };
+        let p = CheckpointPolicy::load(dir)?;
+        p.check_resolution(cfg.camera.width, cfg.camera.height)?;
+        Ok(Some(p))
+    }
+}
+
+fn behaviour<'a>(
+    cfg: &DatagenConfig,
+    policy: Option<&'a CheckpointPolicy>,
+    beta: f64,
+) -> Behaviour<'a> {
+    match policy {
+        None => expert(cfg),
+        Some(p) => Behaviour {
+            learned: Some(p),
+            beta,
+            random_action_rate: cfg.behaviour.random_action_rate,
+        },
+    }
+}
+
 #[derive(Debug, Args)]
 struct MakeArgs {
     /// Datagen config (configs/datagen/*.toml).
@@ -43,6 +93,8 @@ struct MakeArgs {
     /// Delete shard files that the config no longer owns.
     #[arg(long)]
     prune: bool,
+    #[command(flatten)]
+    policy: PolicyArgs,
     #[command(flatten)]
     loc: Locations,
 }
@@ -63,6 +115,8 @@ enum DatagenCommand {
         /// Datagen config.
         #[arg(long)]
         config: PathBuf,
+        #[command(flatten)]
+        policy: PolicyArgs,
         #[command(flatten)]
         loc: Locations,
     },
@@ -132,14 +186,19 @@ pub fn run(args: DatagenArgs) -> Result<()> {
                 m.rows()
             );
         }
-        Some(DatagenCommand::Gather { config, loc }) => {
-            let cfg = read_config(&config)?;
+        Some(DatagenCommand::Gather {
+            config,
+            policy,
+            loc,
+        }) => {
+            let mut cfg = read_config(&config)?;
+            let learned = policy.load(&mut cfg)?;
             let opts = RunOptions {
                 datasets: loc.datasets,
                 manifests: loc.manifests,
                 ..RunOptions::default()
             };
-            let m = run::gather(&cfg, &expert(&cfg), &opts)
+            let m = run::gather(&cfg, &behaviour(&cfg, learned.as_ref(), policy.beta), &opts)
                 .with_context(|| format!("gathering dataset {}", cfg.name))?;
             println!(
                 "{}: {} shards, {} episodes -> {}",
@@ -153,7 +212,9 @@ pub fn run(args: DatagenArgs) -> Result<()> {
             let Some(config) = args.make.config else {
                 bail!("rpf datagen needs --config FILE (or a subcommand: verify, gather)");
             };
-            let cfg = read_config(&config)?;
+            let mut cfg = read_config(&config)?;
+            let learned = args.make.policy.load(&mut cfg)?;
+            let behaviour = behaviour(&cfg, learned.as_ref(), args.make.policy.beta);
             let opts = RunOptions {
                 datasets: args.make.loc.datasets,
                 manifests: args.make.loc.manifests,
@@ -164,7 +225,7 @@ pub fn run(args: DatagenArgs) -> Result<()> {
             let total = u64::from(range.end - range.start) * u64::from(cfg.episodes_per_shard);
             let bar = progress_bar(total, &format!("episodes ({})", cfg.name));
             let report =
-                run::run(&cfg, &expert(&cfg), &opts, &|n| bar.inc(n)).with_context(|| {
+                run::run(&cfg, &behaviour, &opts, &|n| bar.inc(n)).with_context(|| {
                     format!("making dataset {} from {}", cfg.name, config.display())
                 })?;
             bar.finish_and_clear();

@@ -1,10 +1,12 @@
 //! `rpf`: the command-line driver of the pipeline. Every subcommand parses
 //! its arguments and calls into the library crates.
 
+mod dagger;
 mod datagen_cmd;
 mod episode_cmd;
 mod eval_cmd;
 mod scenes_cmd;
+mod train_cmd;
 
 use anyhow::Result;
 use clap::{Parser, Subcommand};
@@ -26,6 +28,8 @@ enum Command {
     Scenes(scenes_cmd::ScenesArgs),
     /// Training data: rollouts into content-addressed Parquet shards.
     Datagen(datagen_cmd::DatagenArgs),
+    /// Training: stream shards into the RPF network, validate, checkpoint, resume.
+    Train(train_cmd::TrainArgs),
     /// Evaluation: frozen manifests, policies, results and reports.
     Eval(eval_cmd::EvalArgs),
     /// Benchmarks that print throughput figures.
@@ -50,6 +54,7 @@ fn main() -> Result<()> {
     match cli.command {
         Command::Scenes(a) => scenes_cmd::run(a),
         Command::Datagen(a) => datagen_cmd::run(a),
+        Command::Train(a) => train_cmd::run(a),
         Command::Eval(a) => eval_cmd::run(a),
         Command::Bench(a) => scenes_cmd::bench(a),
     }

@@ -25,7 +25,9 @@ pub struct StepInput<'a> {
 
 /// One episode of a learned policy (holds its recurrent state).
 pub trait EpisodeActor {
-    /// The action at this step.
+    /// The action at this step. Called at every step of the roll-out, also
+    /// when the expert or a random action is executed instead (so that a
+    /// recurrent policy sees every observation).
     fn act(&mut self, input: &StepInput<'_>) -> Action;
 }
 

@@ -245,14 +245,19 @@ pub fn make_episode<'a>(
         let u_mix = rng.uniform();
         let u_random = rng.uniform();
         let u_pick = rng.uniform();
+        // A learned policy sees every observation, whoever acts, so that
+        // its recurrent state follows the whole roll-out.
+        let learned = actor.as_mut().map(|a| {
+            a.act(&StepInput {
+                t,
+                observation: frame,
+            })
+        });
         let action = if u_random < behaviour.random_action_rate {
             [Action::Left, Action::Right, Action::Forward][((u_pick * 3.0) as usize).min(2)]
         } else {
-            match actor.as_mut() {
-                Some(a) if u_mix >= behaviour.beta => a.act(&StepInput {
-                    t,
-                    observation: frame,
-                }),
+            match learned {
+                Some(a) if u_mix >= behaviour.beta => a,
                 _ => pick(good, u_pick).unwrap_or(Action::Stay),
             }
         };

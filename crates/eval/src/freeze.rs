@@ -3,7 +3,8 @@
 //! Every suite samples its episodes on held-out test houses with the
 //! simulator's episode sampler, from seeds derived from the suite name, so
 //! `rpf eval freeze` is deterministic; the manifests are then committed and
-//! replayed, never re-sampled.
+//! replayed, never re-sampled. [`validation_suite`] samples a small set on
+//! validation houses instead, for closed-loop checks during training.
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -33,7 +34,9 @@ pub struct SuiteSpec {
     pub settings: Vec<(Task, Axis, f64)>,
     /// Episodes per setting.
     pub episodes: usize,
-    /// Test houses used (indices 0..houses of the test split).
+    /// Split of the houses (test for every evaluation suite).
+    pub split: Split,
+    /// Houses used (indices 0..houses of the split).
     pub houses: u32,
     /// Size class of the houses.
     pub size: HouseSize,
@@ -55,7 +58,8 @@ pub fn suites() -> Vec<SuiteSpec> {
                 (Task::Follow, Axis::Noise, 0.2),
                 (Task::Home, Axis::Noise, 0.2),
             ],
-            episodes: 4,
+ episodes: 4,
+            split: Split::Test,
             houses: 2,
             size: HouseSize::Standard,
         },
@@ -63,7 +67,8 @@ pub fn suites() -> Vec<SuiteSpec> {
             name: "base-follow",
             description: "Base setting, following: n = 0.2, J = 30, T = 40, references far from obstacles, unchanged world.",
             settings: vec![(Task::Follow, Axis::Base, 0.0)],
-            episodes: 500,
+ episodes: 500,
+            split: Split::Test,
             houses: 10,
             size: HouseSize::Standard,
         },
@@ -71,7 +76,8 @@ pub fn suites() -> Vec<SuiteSpec> {
             name: "base-home",
             description: "Base setting, homing: n = 0.2, J = 30, T = 40, references far from obstacles, unchanged world.",
             settings: vec![(Task::Home, Axis::Base, 0.0)],
-            episodes: 500,
+ episodes: 500,
+            split: Split::Test,
             houses: 10,
             size: HouseSize::Standard,
         },
@@ -79,7 +85,8 @@ pub fn suites() -> Vec<SuiteSpec> {
             name: "noise-follow",
             description: "Following under actuation noise n = 0 .. 0.5 (policies trained at 0.2).",
             settings: sweep(Task::Follow, Axis::Noise, &noise),
-            episodes: 100,
+ episodes: 100,
+            split: Split::Test,
             houses: 10,
             size: HouseSize::Standard,
         },
@@ -87,7 +94,8 @@ pub fn suites() -> Vec<SuiteSpec> {
             name: "noise-home",
             description: "Homing under actuation noise n = 0 .. 0.5.",
             settings: sweep(Task::Home, Axis::Noise, &noise),
-            episodes: 100,
+ episodes: 100,
+            split: Split::Test,
             houses: 10,
             size: HouseSize::Standard,
         },
@@ -95,7 +103,8 @@ pub fn suites() -> Vec<SuiteSpec> {
             name: "obstacle-follow",
             description: "Following references that pass closer to obstacles: minimum clearance far (>= 0.4 m), mid, near, close (0.15 - 0.2 m).",
             settings: sweep(Task::Follow, Axis::ObstacleDistance, &[0.0, 1.0, 2.0, 3.0]),
-            episodes: 100,
+ episodes: 100,
+            split: Split::Test,
             houses: 10,
             size: HouseSize::Standard,
         },
@@ -103,7 +112,8 @@ pub fn suites() -> Vec<SuiteSpec> {
             name: "length-follow",
             description: "Following longer references: J = 30, 60, 90 (T = 40, 80, 120) on large test houses.",
             settings: sweep(Task::Follow, Axis::PathLength, &[1.0, 2.0, 3.0]),
-            episodes: 100,
+ episodes: 100,
+            split: Split::Test,
             houses: 8,
             size: HouseSize::Large,
         },
@@ -111,11 +121,31 @@ pub fn suites() -> Vec<SuiteSpec> {
             name: "world-change",
             description: "Following in a changed world: demonstrations at r = 0.5, execution at r = 0.1 .. 0.9 (furniture removed or added).",
             settings: sweep(Task::Follow, Axis::WorldChange, &[0.1, 0.3, 0.5, 0.7, 0.9]),
-            episodes: 100,
+ episodes: 100,
+            split: Split::Test,
             houses: 10,
             size: HouseSize::Standard,
         },
     ]
+}
+
+/// Name of the [`validation_suite`].
+pub const VALIDATION_SUITE: &str = "val-small";
+
+/// A small closed-loop validation set for training: `episodes` following
+/// and `episodes` homing episodes in the base setting (n = 0.2, J = 30,
+/// T = 40, far from obstacles, unchanged world) on validation houses
+/// `0..houses`. Not part of [`suites`]: it is frozen where it is used.
+pub fn validation_suite(episodes: usize, houses: u32) -> SuiteSpec {
+    SuiteSpec {
+        name: VALIDATION_SUITE,
+        description: "Closed-loop validation during training: following and homing in the base setting on validation houses.",
+        settings: vec![(Task::Follow, Axis::Base, 0.0), (Task::Home, Axis::Base, 0.0)],
+        episodes,
+        split: Split::Val,
+        houses,
+        size: HouseSize::Standard,
+    }
 }
 
 /// Find a suite by name.
@@ -173,17 +203,17 @@ fn round_episode(ep: &mut rpf_sim::episode::Episode) {
     ep.min_clearance = r(ep.min_clearance);
 }
 
-/// Freeze a suite: generate (or load) its houses under `scenes_root` and
-/// sample its episodes. Deterministic.
+/// Freeze a suite: generate (or load) its houses of `spec.split` under
+/// `scenes_root` and sample its episodes. Deterministic.
 pub fn freeze(
     spec: &SuiteSpec,
     scenes_root: &Path,
     camera: &Camera,
 ) -> Result<EvalManifest, EvalError> {
-    house::generate_split_sized(scenes_root, Split::Test, spec.size, 0..spec.houses, &|| {})?;
+    house::generate_split_sized(scenes_root, spec.split, spec.size, 0..spec.houses, &|| {})?;
     let mut scenes: Vec<Scene> = Vec::new();
     for i in 0..spec.houses {
-        let dir = house::house_dir_sized(scenes_root, Split::Test, i, spec.size);
+        let dir = house::house_dir_sized(scenes_root, spec.split, i, spec.size);
         scenes.push(rpf_scenes::load_scene(&dir)?);
     }
     let mut worlds: BTreeMap<(usize, u32), World> = BTreeMap::new();
@@ -229,10 +259,11 @@ pub fn freeze(
                 return Err(EvalError::Policy {
                     policy: "freeze".into(),
                     message: format!(
-                        "suite {}: setting {} cannot be sampled on {} test houses",
+                        "suite {}: setting {} cannot be sampled on {} {} houses",
                         spec.name,
                         setting_label(axis, v),
-                        spec.houses
+                        spec.houses,
+                        spec.split.as_str()
                     ),
                 });
             }

@@ -10,6 +10,7 @@
 use std::path::Path;
 
 use rpf_core::ContentHash;
+use rpf_model::burn::module::Module;
 use rpf_model::burn::tensor::Device;
 use rpf_model::{Controller, MemoryBatch, ModelCard, PathSpec, RpfModel};
 use rpf_sim::action::Action;
@@ -38,6 +39,15 @@ impl RpfPolicy {
         let device = Device::flex();
         let card = RpfModel::read_card(dir).map_err(model_err)?;
         let model = RpfModel::load(dir, &device).map_err(model_err)?;
+        Ok(Self { model, card })
+    }
+
+    /// A policy from a model in memory (e.g. during training, to validate
+    /// without saving). The model is moved to a plain device (no autodiff)
+    /// if it is not on one.
+    pub fn from_model(model: RpfModel) -> Result<Self, EvalError> {
+        let model = model.valid();
+        let card = model.card().map_err(model_err)?;
         Ok(Self { model, card })
     }
 

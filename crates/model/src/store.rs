@@ -114,9 +114,21 @@ impl RpfModel {
         Ok(ContentHash(*v.hasher.finalize().as_bytes()))
     }
 
-    /// The card describing this model's current weights (needs the weights
-    /// file's hash, so it is made while saving).
-    fn card(&self, file_blake3: ContentHash) -> Result<ModelCard, ModelError> {
+    /// The card that [`RpfModel::save`] would write for the current weights,
+    /// without writing anything (the record is encoded to hash it).
+    pub fn card(&self) -> Result<ModelCard, ModelError> {
+        let bytes = self
+            .clone()
+            .into_record()
+            .into_bytes()
+            .map_err(|e| ModelError::Data(format!("encoding the weights record: {e}")))?;
+        let bytes: &[u8] = &bytes;
+        self.card_with(ContentHash::of_bytes(bytes))
+    }
+
+    /// The card describing this model's current weights and a weights file
+    /// of hash `file_blake3`.
+    fn card_with(&self, file_blake3: ContentHash) -> Result<ModelCard, ModelError> {
         let c = self.config();
         Ok(ModelCard {
             format: CARD_FORMAT.to_string(),
@@ -142,7 +154,7 @@ impl RpfModel {
             .map_err(record_err(&weights_path))?;
         let bytes: &[u8] = &bytes;
         fsio::atomic_write(&weights_path, bytes)?;
-        let card = self.card(ContentHash::of_bytes(bytes))?;
+        let card = self.card_with(ContentHash::of_bytes(bytes))?;
         let card_path = dir.join(CARD_FILE);
         let mut json = serde_json::to_vec_pretty(&card).map_err(|e| ModelError::Card {
             message: e.to_string(),

@@ -1,0 +1,167 @@
+//! `rpf train`.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+use rpf_train::run::{self, Event, Mode};
+use rpf_train::{TrainConfig, train};
+
+/// Train the RPF network on a dataset's shards, with validation and
+/// checkpoints; Ctrl-C or SIGTERM stops after the current step with a
+/// checkpoint, and `--resume` continues exactly.
+#[derive(Debug, Args)]
+pub struct TrainArgs {
+    /// Train config (configs/train/*.toml); with --resume the run's own
+    /// config.toml is used when this is left out.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Run directory (config, metrics, checkpoints, the trained model).
+    #[arg(long)]
+    out: PathBuf,
+    /// Continue the run in --out from its newest checkpoint (a finished run
+    /// is left as it is); with --config, start it if --out holds no run yet.
+    #[arg(long)]
+    resume: bool,
+    /// Override a config value, e.g. --set optim.lr=3e-4 --set steps=200 (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
+    /// Model variant: rpf, no-visual-memory, no-recurrence,
+    /// constant-increment, plain-gru, nearest-neighbour (sets model.variant).
+    #[arg(long)]
+    variant: Option<String>,
+    /// Start from the weights of a saved model directory, e.g. a previous
+    /// run's RUN_DIR/model for the next DAgger round (sets model.init).
+    #[arg(long, value_name = "MODEL_DIR")]
+    init: Option<PathBuf>,
+}
+
+fn bar_for(step: u64, total: u64) -> ProgressBar {
+    let bar = ProgressBar::new(total);
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{spinner} step {pos}/{len} [{bar:30}] {msg} (elapsed {elapsed}, eta {eta})",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    bar.set_position(step);
+    bar.reset_eta();
+    bar
+}
+
+#[allow(clippy::print_stdout)]
+pub fn run(args: TrainArgs) -> Result<()> {
+    let mut overrides = args.set.clone();
+    if let Some(v) = &args.variant {
+        v.parse::<rpf_model::Variant>()?;
+        overrides.push(format!("model.variant=\"{v}\""));
+    }
+    if let Some(d) = &args.init {
+        overrides.push(format!("model.init=\"{}\"", d.display()));
+    }
+    let config_path = match (&args.config, args.resume) {
+        (Some(p), _) => p.clone(),
+        (None, true) => args.out.join(run::CONFIG_FILE),
+        (None, false) => bail!("rpf train needs --config FILE (or --resume to continue --out)"),
+    };
+    let cfg = TrainConfig::read(&config_path, &overrides)
+        .with_context(|| format!("reading train config {}", config_path.display()))?;
+    let started = args.out.join(run::RUN_FILE).is_file();
+    let mode = if args.resume && started {
+        Mode::Resume
+    } else {
+        if args.resume {
+            println!("no run in {} yet: starting it", args.out.display());
+        }
+        Mode::Fresh
+    };
+
+    let stop = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        // A second signal while the first is being handled terminates at once.
+        signal_hook::flag::register_conditional_shutdown(sig, 1, stop.clone())
+            .context("installing the signal handler")?;
+        signal_hook::flag::register(sig, stop.clone()).context("installing the signal handler")?;
+    }
+
+    let mut bar: Option<ProgressBar> = None;
+    let mut smoothed: Option<f64> = None;
+    let report = train(&cfg, &args.out, mode, &stop, &mut |e| match e {
+        Event::Start {
+            step,
+            total,
+            episodes_per_epoch,
+            resumed,
+        } => {
+            let b = bar_for(step, total);
+            b.println(format!(
+                "{} {} at step {step} of {total} ({episodes_per_epoch} episodes per epoch)",
+                if resumed { "resuming" } else { "training" },
+                args.out.display()
+            ));
+            bar = Some(b);
+        }
+        Event::Step(r) => {
+            let eps = smoothed.map_or(r.episodes_per_s, |s| 0.9 * s + 0.1 * r.episodes_per_s);
+            smoothed = Some(eps);
+            if let Some(b) = &bar {
+                b.set_position(r.step);
+                b.set_message(format!(
+                    "loss {:.4} acc {:.3} lr {:.2e} {:.2} episodes/s",
+                    r.loss, r.accuracy, r.lr, eps
+                ));
+            }
+        }
+        Event::Validation(v) => {
+            let mut line = format!("step {}: validation", v.step);
+            if let Some(l) = v.val_loss {
+                line.push_str(&format!(
+                    " loss {l:.4} acc {:.3}",
+                    v.val_accuracy.unwrap_or(0.0)
+                ));
+            }
+            for c in &v.closed_loop {
+                line.push_str(&format!(
+                    ", {} success {:.3} SPL {:.3}",
+                    c.task, c.success, c.spl
+                ));
+            }
+            if v.best {
+                line.push_str(" (best so far: saved to model/)");
+            }
+            match &bar {
+                Some(b) => b.println(line),
+                None => println!("{line}"),
+            }
+        }
+        Event::Checkpoint { .. } => {}
+    });
+    if let Some(b) = &bar {
+        b.finish_and_clear();
+    }
+    let report =
+        report.with_context(|| format!("training into {}", args.out.display()))?;
+    if report.interrupted {
+        println!(
+            "interrupted after step {} of {}; checkpoint written. Continue with: rpf train --out {} --resume",
+            report.step,
+            report.total,
+            args.out.display()
+        );
+    } else {
+        println!(
+            "{} steps done; last loss {}; model: {}",
+            report.step,
+            report
+                .last_loss
+                .map_or("-".to_string(), |l| format!("{l:.4}")),
+            report
+                .model_dir
+                .map_or("-".to_string(), |d| d.display().to_string())
+        );
+    }
+    Ok(())
+}

@@ -1,0 +1,137 @@
+//! Errors of the train crate; each names the file concerned, last.
+
+use std::path::PathBuf;
+
+/// Errors from configuring, running, checkpointing or resuming training.
+#[derive(Debug, thiserror::Error)]
+pub enum TrainError {
+    /// A file could not be read or written.
+    #[error("{op} failed: {source}: {}", path.display())]
+    Io {
+        /// What was being done.
+        op: &'static str,
+        /// The file concerned.
+        path: PathBuf,
+        /// The underlying error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A config, run record, checkpoint or metrics file is invalid or does
+    /// not fit the run.
+    #[error("invalid {what}: {message}: {}", path.display())]
+    Invalid {
+        /// What kind of file.
+        what: &'static str,
+        /// What is wrong.
+        message: String,
+        /// The file concerned.
+        path: PathBuf,
+    },
+    /// A shard could not be read, or does not match its manifest entry.
+    #[error("shard {index} of dataset {dataset}: {source}")]
+    Shard {
+        /// Dataset name.
+        dataset: String,
+        /// Index of the shard in the manifest.
+        index: u32,
+        /// What went wrong (names the shard file).
+        #[source]
+        source: rpf_shards::ShardError,
+    },
+    /// A dataset manifest could not be read.
+    #[error(transparent)]
+    Manifest(rpf_shards::ShardError),
+    /// The dataset's images do not have the model's resolution.
+    #[error(
+        "dataset {dataset} has {got_w}x{got_h} images but the model takes {want_w}x{want_h} \
+         (set model.image_width and model.image_height to the dataset's camera): {}",
+        path.display()
+    )]
+    Resolution {
+        /// Dataset name.
+        dataset: String,
+        /// Width of the dataset's images.
+        got_w: usize,
+        /// Height of the dataset's images.
+        got_h: usize,
+        /// Width the model takes.
+        want_w: usize,
+        /// Height the model takes.
+        want_h: usize,
+        /// The dataset manifest (or shard) concerned.
+        path: PathBuf,
+    },
+    /// The loss became NaN or infinite; nothing was written for this step.
+    #[error(
+        "training stopped at step {step}: the loss is {value} (not finite); {}; {}",
+        last_finite.map_or("no finite loss before it".to_string(), |(s, l)| format!("last finite loss {l} at step {s}")),
+        checkpoint.map_or("no checkpoint was written".to_string(), |s| format!("the last checkpoint (step {s}) is intact")),
+    )]
+    NonFinite {
+        /// The step whose loss is not finite.
+        step: u64,
+        /// The loss value.
+        value: f64,
+        /// The last finite loss and its step.
+        last_finite: Option<(u64, f64)>,
+        /// Step of the last checkpoint on disk.
+        checkpoint: Option<u64>,
+    },
+    /// An update produced non-finite weights; no checkpoint was written.
+    #[error(
+        "training stopped at step {step}: the updated weights hold NaN or infinite values; {}",
+        checkpoint.map_or("no checkpoint was written".to_string(), |s| format!("the last checkpoint (step {s}) is intact")),
+    )]
+    NonFiniteWeights {
+        /// The step whose update produced them.
+        step: u64,
+        /// Step of the last checkpoint on disk.
+        checkpoint: Option<u64>,
+    },
+    /// The model failed (batch, record, shapes).
+    #[error("model: {0}")]
+    Model(#[from] rpf_model::ModelError),
+    /// A saved model could not be used.
+    #[error("model {}: {source}", path.display())]
+    SavedModel {
+        /// What went wrong.
+        #[source]
+        source: rpf_model::ModelError,
+        /// The model directory.
+        path: PathBuf,
+    },
+    /// Closed-loop validation failed.
+    #[error("closed-loop validation: {0}")]
+    Eval(#[from] rpf_eval::EvalError),
+    /// The background reader stopped unexpectedly.
+    #[error("the shard reader thread stopped: {0}")]
+    Reader(String),
+}
+
+impl From<rpf_core::fsio::FsError> for TrainError {
+    fn from(e: rpf_core::fsio::FsError) -> Self {
+        match e {
+            rpf_core::fsio::FsError::Io { op, path, source } => TrainError::Io { op, path, source },
+            rpf_core::fsio::FsError::HashMismatch {
+                path,
+                expected,
+                found,
+            } => TrainError::Invalid {
+                what: "file",
+                message: format!("content hash {found} differs from the recorded {expected}"),
+                path,
+            },
+        }
+    }
+}
+
+pub(crate) fn io_err<'a>(
+    op: &'static str,
+    path: &'a std::path::Path,
+) -> impl FnOnce(std::io::Error) -> TrainError + 'a {
+    move |source| TrainError::Io {
+        op,
+        path: path.to_path_buf(),
+        source,
+    }
+}

@@ -1,0 +1,307 @@
+//! Training on a real (tiny) generated dataset: exact resume, learning,
+//! corrupt shards, NaN losses, refused inputs, DAgger continuation.
+
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use rpf_datagen::config::DatagenConfig;
+use rpf_datagen::policy::Behaviour;
+use rpf_datagen::run::{self as datagen, RunOptions};
+use rpf_model::RpfModel;
+use rpf_shards::{DatasetManifest, shard_path};
+use rpf_train::checkpoint;
+use rpf_train::data::DataOrder;
+use rpf_train::metrics::{StepRecord, ValRecord, read_jsonl};
+use rpf_train::run::{Event, Mode, RunRecord};
+use rpf_train::{TrainConfig, TrainError, train};
+
+/// The tiny dataset (2 shards of 4 episodes, 32x32, J = 10, T = 14), made
+/// once per test binary with the real generator.
+struct Fixture {
+    root: PathBuf,
+    manifest: PathBuf,
+}
+
+fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn fixture() -> &'static Fixture {
+    static F: OnceLock<Fixture> = OnceLock::new();
+    F.get_or_init(|| {
+        let root = Path::new(env!("CARGO_TARGET_TMPDIR")).join("rpf-train-fixture");
+        let mut cfg = DatagenConfig::read(&repo().join("configs/datagen/tiny.toml")).unwrap();
+        cfg.scenes = root.join("scenes");
+        let opts = RunOptions {
+            datasets: root.join("datasets"),
+            manifests: root.join("manifests"),
+            ..RunOptions::default()
+        };
+        let behaviour = Behaviour {
+            learned: None,
+            beta: 1.0,
+            random_action_rate: cfg.behaviour.random_action_rate,
+        };
+        datagen::run(&cfg, &behaviour, &opts, &|_| {}).unwrap();
+        Fixture {
+            manifest: opts.manifest_path(&cfg),
+            root,
+        }
+    })
+}
+
+/// The tiny train config on the fixture, with overrides.
+fn config(datasets: &Path, extra: &[&str]) -> TrainConfig {
+    let f = fixture();
+    let mut o = vec![
+        format!("data.manifest=\"{}\"", f.manifest.display()),
+        format!("data.datasets=\"{}\"", datasets.display()),
+        format!("val.manifest=\"{}\"", f.manifest.display()),
+        format!("val.scenes=\"{}\"", f.root.join("scenes").display()),
+    ];
+    o.extend(extra.iter().map(|s| s.to_string()));
+    TrainConfig::read(&repo().join("configs/train/tiny.toml"), &o).unwrap()
+}
+
+fn datasets() -> PathBuf {
+    fixture().root.join("datasets")
+}
+
+fn run(cfg: &TrainConfig, out: &Path, mode: Mode) -> Result<rpf_train::TrainReport, TrainError> {
+    train(cfg, out, mode, &AtomicBool::new(false), &mut |_| {})
+}
+
+fn losses(out: &Path) -> Vec<f64> {
+    read_jsonl::<StepRecord>(&out.join("metrics.jsonl"))
+        .unwrap()
+        .iter()
+        .map(|r| r.loss)
+        .collect()
+}
+
+fn leftovers(out: &Path) -> Vec<String> {
+    std::fs::read_dir(out)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with('.') || n.ends_with(".old"))
+        .collect()
+}
+
+#[test]
+fn interrupted_and_resumed_equals_uninterrupted_loss_for_loss() {
+    // Batches of 3 over windows of 4 episodes: batches straddle windows
+    // and, at step 3, the epoch boundary; the interruption falls mid-window.
+    let cfg = config(
+        &datasets(),
+        &["steps=6", "batch_size=3", "checkpoint.every=0", "val.every=2", "val.closed_loop_episodes=0"],
+    );
+    let t = tempfile::tempdir().unwrap();
+    let (a, b) = (t.path().join("a"), t.path().join("b"));
+    let ra = run(&cfg, &a, Mode::Fresh).unwrap();
+    assert_eq!((ra.step, ra.interrupted), (6, false));
+
+    let stop = AtomicBool::new(false);
+    let rb = train(&cfg, &b, Mode::Fresh, &stop, &mut |e| {
+        if let Event::Step(r) = e
+            && r.step == 3
+        {
+            stop.store(true, Ordering::Relaxed);
+        }
+    })
+    .unwrap();
+    assert_eq!((rb.step, rb.interrupted), (3, true));
+    let state = checkpoint::read_state(&b.join("checkpoint")).unwrap();
+    assert_eq!(state.step, 3);
+    assert_eq!(
+        (state.cursor.epoch, state.cursor.window, state.cursor.position),
+        (1, 0, 1),
+        "9 episodes of 8 per epoch consumed"
+    );
+    assert_eq!(losses(&b).len(), 3);
+    let rb = run(&cfg, &b, Mode::Resume).unwrap();
+    assert_eq!((rb.step, rb.interrupted), (6, false));
+
+    let (la, lb) = (losses(&a), losses(&b));
+    assert_eq!(la.len(), 6);
+    assert_eq!(la, lb, "loss sequences must be identical");
+    let card = |d: &Path| RpfModel::read_card(&d.join("checkpoint/model")).unwrap();
+    assert_eq!(card(&a).weights_blake3, card(&b).weights_blake3);
+    let va: Vec<_> = read_jsonl::<ValRecord>(&a.join("val.jsonl")).unwrap();
+    let vb: Vec<_> = read_jsonl::<ValRecord>(&b.join("val.jsonl")).unwrap();
+    assert_eq!(va.len(), 3);
+    let key = |v: &[ValRecord]| v.iter().map(|r| (r.step, r.val_loss)).collect::<Vec<_>>();
+    assert_eq!(key(&va), key(&vb));
+    assert!(leftovers(&b).is_empty(), "{:?}", leftovers(&b));
+    // The same seed makes the same run; another seed another one.
+    let c = t.path().join("c");
+    let mut other = cfg.clone();
+    other.seed = 1;
+    run(&other, &c, Mode::Fresh).unwrap();
+    assert_ne!(losses(&c), la);
+}
+
+#[test]
+fn a_short_training_lowers_the_loss_and_validates_in_closed_loop() {
+    let cfg = config(
+        &datasets(),
+        &[
+            "steps=40",
+            "batch_size=4",
+            "optim.warmup_steps=0",
+            "optim.schedule=\"constant\"",
+            "checkpoint.every=20",
+            "val.every=20",
+        ],
+    );
+    let t = tempfile::tempdir().unwrap();
+    let out = t.path().join("run");
+    let r = run(&cfg, &out, Mode::Fresh).unwrap();
+    assert_eq!(r.step, 40);
+    let l = losses(&out);
+    let first: f64 = l[..5].iter().sum::<f64>() / 5.0;
+    let last: f64 = l[l.len() - 5..].iter().sum::<f64>() / 5.0;
+    assert!(last < 0.7 * first, "loss {first} -> {last}");
+    let steps: Vec<StepRecord> = read_jsonl(&out.join("metrics.jsonl")).unwrap();
+    assert!(steps.iter().all(|s| s.pointer_lag.is_some() && s.episodes_per_s > 0.0));
+    assert!(steps.iter().all(|s| (0.0..=1.0).contains(&s.accuracy)));
+
+    let val: Vec<ValRecord> = read_jsonl(&out.join("val.jsonl")).unwrap();
+    assert_eq!(val.iter().map(|v| v.step).collect::<Vec<_>>(), vec![20, 40]);
+    for v in &val {
+        assert!(v.val_loss.unwrap().is_finite());
+        let s = v.success.unwrap();
+        assert!((0.0..=1.0).contains(&s));
+        let tasks: Vec<_> = v.closed_loop.iter().map(|c| (c.task.as_str(), c.episodes)).collect();
+        assert_eq!(tasks, vec![("follow", 2), ("home", 2)]);
+    }
+    assert!(val.iter().any(|v| v.best));
+    // The run records what it was made from; its model loads for evaluation.
+    let record: RunRecord =
+        serde_json::from_slice(&std::fs::read(out.join("run.json")).unwrap()).unwrap();
+    assert_eq!(record.config_hash, cfg.hash());
+    let m = DatasetManifest::read(&fixture().manifest).unwrap();
+    assert_eq!(record.dataset.hash, m.hash());
+    assert!(record.val_episodes_hash.is_some());
+    assert!(record.code_version.starts_with("rpf-train "));
+    let again = rpf_train::run::run_config(&out).unwrap();
+    assert_eq!(again.hash(), cfg.hash());
+    let policy = rpf_eval::RpfPolicy::load(&out.join("model")).unwrap();
+    let best = val.iter().find(|v| v.best && val.iter().filter(|w| w.best).all(|w| w.step <= v.step));
+    assert!(best.is_some());
+
+    // DAgger-ready: a new run (e.g. on the next round's manifest) starts
+    // from the trained weights.
+    let next = t.path().join("next");
+    let init = out.join("model");
+    let cfg2 = config(
+        &datasets(),
+        &["steps=2", "val.every=0", &format!("model.init=\"{}\"", init.display())],
+    );
+    run(&cfg2, &next, Mode::Fresh).unwrap();
+    let record: RunRecord =
+        serde_json::from_slice(&std::fs::read(next.join("run.json")).unwrap()).unwrap();
+    assert_eq!(record.init.unwrap().weights_blake3, policy.weights_hash());
+    let l2 = losses(&next);
+    assert!(l2[0] < first, "starts from the trained weights: {} vs {first}", l2[0]);
+}
+
+#[test]
+fn a_corrupt_shard_stops_training_naming_it_and_keeps_the_checkpoint() {
+    // A copy of the dataset whose second shard in the epoch-0 order is damaged.
+    let t = tempfile::tempdir().unwrap();
+    let copy = t.path().join("datasets");
+    let m = DatasetManifest::read(&fixture().manifest).unwrap();
+    let src = datasets().join(&m.name);
+    let dst = copy.join(&m.name);
+    std::fs::create_dir_all(dst.join("shards")).unwrap();
+    for e in &m.shards {
+        std::fs::copy(shard_path(&src, &e.key), shard_path(&dst, &e.key)).unwrap();
+    }
+    let cfg = config(&copy, &["steps=10", "checkpoint.every=1", "val.every=0"]);
+    let order = DataOrder::new(cfg.seed, m.shards.clone(), 1);
+    let bad = order.window_entries(0, 1)[0].clone();
+    let bad_path = shard_path(&dst, &bad.key);
+    let mut bytes = std::fs::read(&bad_path).unwrap();
+    let mid = bytes.len() / 2;
+    bytes[mid] ^= 0x55;
+    std::fs::write(&bad_path, bytes).unwrap();
+
+    let out = t.path().join("run");
+    let err = run(&cfg, &out, Mode::Fresh).unwrap_err();
+    let msg = err.to_string();
+    assert!(
+        msg.contains(&bad_path.display().to_string()) && msg.contains("hash mismatch"),
+        "{msg}"
+    );
+    // The first window (4 episodes, 2 steps) trained and was checkpointed.
+    let dir = checkpoint::find(&out).unwrap();
+    let state = checkpoint::read_state(&dir).unwrap();
+    assert_eq!(state.step, 2);
+    let device = rpf_model::burn::tensor::Device::flex().autodiff();
+    let opt = rpf_model::adam();
+    checkpoint::read(&dir, &device, opt).unwrap();
+    assert_eq!(losses(&out).len(), 2);
+    assert!(leftovers(&out).is_empty(), "{:?}", leftovers(&out));
+}
+
+#[test]
+fn a_nan_loss_stops_with_a_clear_message_before_any_poisoned_checkpoint() {
+    // An absurd learning rate: the first update blows the weights up, the
+    // second step's loss is not finite.
+    let cfg = config(
+        &datasets(),
+        &[
+            "steps=5",
+            "optim.lr=1e20",
+            "optim.min_lr=0",
+            "optim.warmup_steps=0",
+            "optim.schedule=\"constant\"",
+            "optim.grad_clip_norm=0",
+            "checkpoint.every=1",
+            "val.every=0",
+        ],
+    );
+    let t = tempfile::tempdir().unwrap();
+    let out = t.path().join("run");
+    let err = run(&cfg, &out, Mode::Fresh).unwrap_err();
+    let msg = err.to_string();
+    assert!(matches!(err, TrainError::NonFinite { step: 2, .. }), "{msg}");
+    assert!(
+        msg.contains("step 2") && msg.contains("not finite") && msg.contains("last finite loss"),
+        "{msg}"
+    );
+    assert!(msg.contains("checkpoint (step 1) is intact"), "{msg}");
+    let state = checkpoint::read_state(&checkpoint::find(&out).unwrap()).unwrap();
+    assert_eq!(state.step, 1);
+    assert!(state.last_loss.is_finite());
+    assert_eq!(losses(&out).len(), 1);
+}
+
+#[test]
+fn mismatched_inputs_are_refused_with_the_file_named() {
+    let t = tempfile::tempdir().unwrap();
+    // The model's resolution must be the dataset camera's.
+    let cfg = config(&datasets(), &["model.image_height=64", "model.image_width=64"]);
+    let out = t.path().join("res");
+    let msg = run(&cfg, &out, Mode::Fresh).unwrap_err().to_string();
+    assert!(msg.contains("32x32") && msg.contains("64x64"), "{msg}");
+    assert!(msg.contains(&fixture().manifest.display().to_string()), "{msg}");
+    assert!(!out.join("run.json").exists());
+
+    // A run directory is not overwritten, and resumes only with its config.
+    let cfg = config(&datasets(), &["steps=1", "val.every=0"]);
+    let out = t.path().join("run");
+    run(&cfg, &out, Mode::Fresh).unwrap();
+    let msg = run(&cfg, &out, Mode::Fresh).unwrap_err().to_string();
+    assert!(msg.contains("--resume"), "{msg}");
+    let changed = config(&datasets(), &["steps=2", "val.every=0"]);
+    let msg = run(&changed, &out, Mode::Resume).unwrap_err().to_string();
+    assert!(msg.contains("config.toml") && msg.contains("hash"), "{msg}");
+    let nothing = t.path().join("nothing");
+    let msg = run(&cfg, &nothing, Mode::Resume).unwrap_err().to_string();
+    assert!(msg.contains("no run to resume"), "{msg}");
+    // A finished run resumes to a no-op.
+    let r = run(&cfg, &out, Mode::Resume).unwrap();
+    assert_eq!(r.step, 1);
+}
