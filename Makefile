@@ -7,11 +7,12 @@ SCENES := datasets/scenes
 # Houses per split for the default run.
 TRAIN_HOUSES ?= 8
 VAL_HOUSES ?= 2
-TEST_HOUSES ?= 4
+TEST_HOUSES ?= 10
 
-.PHONY: all build scenes datagen train paper-data paper-train test lint fmt bench clean-data
+.PHONY: all build scenes datagen train train-variants eval eval-baselines eval-rpf report trajectories \
+	paper paper-data paper-train test lint fmt bench clean-data
 
-all: scenes datagen train
+all: scenes datagen train eval report trajectories
 
 # The commit goes into every run's record (rpf-train's code version).
 build:
@@ -33,6 +34,60 @@ datagen: scenes
 train: datagen
 	$(RPF) train --config configs/train/default.toml --out runs/default --resume
 
+# The learned comparison variants of the paper's table (same config, same
+# data, another network); `make eval` includes every run that has a model.
+VARIANTS ?= no-visual-memory
+train-variants: datagen
+	@for v in $(VARIANTS); do \
+	  echo "train: variant $$v -> runs/$$v"; \
+	  $(RPF) train --config configs/train/default.toml --variant $$v --out runs/$$v --resume || exit 1; \
+	done
+
+# Evaluation on the committed frozen manifests (test houses are regenerated
+# from their seeds where missing and checked by content hash). Each
+# (manifest, policy, weights) is run once: existing results are skipped.
+SUITES ?= base-follow base-home noise-follow noise-home obstacle-follow length-follow world-change
+BASELINES ?= open-loop servoing reconstruct expert
+RUNS ?= runs/default $(addprefix runs/,$(VARIANTS))
+RESULTS ?= results
+
+eval: eval-baselines eval-rpf
+
+eval-baselines: build
+	@for s in $(SUITES); do for p in $(BASELINES); do \
+	  case "$$p:$$s" in servoing:*home*) echo "eval: servoing does not home: skipped on $$s"; continue;; esac; \
+	  $(RPF) eval run --manifest manifests/eval/$$s.json --policy $$p --out $(RESULTS) || exit 1; \
+	done; done
+
+eval-rpf: build
+	@for r in $(RUNS); do \
+	  if [ ! -f $$r/model/model.json ]; then echo "eval: $$r has no trained model: skipped"; continue; fi; \
+	  for s in $(SUITES); do \
+	    $(RPF) eval run --manifest manifests/eval/$$s.json --policy rpf --checkpoint $$r/model --out $(RESULTS) || exit 1; \
+	  done; \
+	done
+
+# Tables and sweep plots from whatever results exist.
+report: build
+	$(RPF) eval report --results $(RESULTS) --out $(RESULTS)/report
+
+# Figure 4-style pictures: noisy roll-outs of each policy on a few frozen
+# episodes (remade only when the model changes).
+TRAJ_EPISODES ?= base-follow:3 base-follow:17 base-home:3 base-home:17
+TRAJ_PNGS := $(foreach e,$(TRAJ_EPISODES),$(RESULTS)/trajectories/$(subst :,-,$(e)).png)
+trajectories: $(TRAJ_PNGS)
+
+runs/default/model/model.json:
+	@echo "runs/default has no trained model yet: run 'make train' first"; exit 1
+
+$(RESULTS)/trajectories/%.png: runs/default/model/model.json | build
+	@mkdir -p $(dir $@)
+	@suite=$$(echo $* | sed 's/-[0-9]*$$//'); episode=$$(echo $* | sed 's/.*-//'); \
+	case $$suite in *home*) policies=open-loop,reconstruct,rpf;; *) policies=open-loop,servoing,reconstruct,rpf;; esac; \
+	echo "trajectories: $$suite episode $$episode ($$policies)"; \
+	$(RPF) eval trajectories --manifest manifests/eval/$$suite.json --episode $$episode \
+	  --policies $$policies --checkpoint runs/default/model --rollouts 5 --out $@
+
 # Full-scale data (see configs/datagen/paper*.toml).
 paper-data: build
 	$(RPF) datagen --config configs/datagen/paper.toml
@@ -40,6 +95,10 @@ paper-data: build
 
 paper-train: paper-data
 	$(RPF) train --config configs/train/paper.toml --out runs/paper --resume
+
+# The full-scale configuration end to end (days on a CPU; see README).
+paper: paper-train
+	$(MAKE) eval report RUNS=runs/paper
 
 test:
 	$(CARGO) test --workspace --release --locked

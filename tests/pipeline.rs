@@ -24,7 +24,11 @@ fn rpf(dir: &Path, args: &[&str]) -> String {
         String::from_utf8_lossy(&out.stdout),
         String::from_utf8_lossy(&out.stderr)
     );
-    assert!(out.status.success(), "rpf {} failed:\n{text}", args.join(" "));
+    assert!(
+        out.status.success(),
+        "rpf {} failed:\n{text}",
+        args.join(" ")
+    );
     text
 }
 
@@ -45,13 +49,28 @@ fn the_whole_pipeline_runs_verifies_and_replays_identically() {
     assert!(out.contains("2 shards built"), "{out}");
     let manifest = d.join("manifests/datasets/tiny.json");
     assert!(manifest.is_file());
-    assert!(d.join("datasets/scenes/train/train-0000/scene.toml").is_file());
-    let out = rpf(d, &["datagen", "verify", "--manifest", "manifests/datasets/tiny.json"]);
+    assert!(
+        d.join("datasets/scenes/train/train-0000/scene.toml")
+            .is_file()
+    );
+    let out = rpf(
+        d,
+        &[
+            "datagen",
+            "verify",
+            "--manifest",
+            "manifests/datasets/tiny.json",
+        ],
+    );
     assert!(out.contains("all verify"), "{out}");
     let before = read(&manifest);
     let out = rpf(d, &["datagen", "--config", datagen_cfg]);
     assert!(out.contains("0 shards built, 2 skipped"), "{out}");
-    assert_eq!(read(&manifest), before, "a rerun rewrites the same manifest");
+    assert_eq!(
+        read(&manifest),
+        before,
+        "a rerun rewrites the same manifest"
+    );
 
     // Training.
     rpf(d, &["train", "--config", train_cfg, "--out", "runs/tiny"]);
@@ -61,16 +80,119 @@ fn the_whole_pipeline_runs_verifies_and_replays_identically() {
     assert!(metrics.lines().count() >= 8, "{metrics}");
     assert!(metrics.lines().all(|l| l.contains("\"loss\"")));
 
+    // A DAgger round: the trained model drives the roll-outs (mixed with the
+    // expert), into its own dataset whose shard keys name the checkpoint;
+    // training continues from the model on the new data.
+    let out = rpf(
+        d,
+        &[
+            "datagen",
+            "--config",
+            datagen_cfg,
+            "--policy-checkpoint",
+            "runs/tiny/model",
+            "--beta",
+            "0.5",
+            "--name",
+            "tiny-dagger1",
+        ],
+    );
+    assert!(out.contains("2 shards built"), "{out}");
+    let shard_names = |name: &str| -> Vec<String> {
+        let mut v: Vec<String> = std::fs::read_dir(d.join("datasets").join(name).join("shards"))
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        v.sort();
+        v
+    };
+    let (expert_shards, dagger_shards) = (shard_names("tiny"), shard_names("tiny-dagger1"));
+    assert_eq!(dagger_shards.len(), 2, "{dagger_shards:?}");
+    assert!(
+        dagger_shards.iter().all(|s| !expert_shards.contains(s)),
+        "the checkpoint enters the shard keys: {expert_shards:?} {dagger_shards:?}"
+    );
+    let out = rpf(
+        d,
+        &[
+            "datagen",
+            "verify",
+            "--manifest",
+            "manifests/datasets/tiny-dagger1.json",
+        ],
+    );
+    assert!(out.contains("all verify"), "{out}");
+    rpf(
+        d,
+        &[
+            "train",
+            "--config",
+            train_cfg,
+            "--set",
+            "data.manifest=\"manifests/datasets/tiny-dagger1.json\"",
+            "--set",
+            "steps=4",
+            "--init",
+            "runs/tiny/model",
+            "--out",
+            "runs/tiny-dagger1",
+        ],
+    );
+    assert!(d.join("runs/tiny-dagger1/model/model.json").is_file());
+    let record = String::from_utf8(read(&d.join("runs/tiny-dagger1/run.json"))).unwrap();
+    assert!(record.contains("tiny-dagger1"), "{record}");
+
     // Evaluation: freeze a suite at the model's resolution, replay it twice.
-    let out = rpf(d, &["eval", "freeze", "--suite", "tiny", "--resolution", "32", "--out", "manifests/eval"]);
+    let out = rpf(
+        d,
+        &[
+            "eval",
+            "freeze",
+            "--suite",
+            "tiny",
+            "--resolution",
+            "32",
+            "--out",
+            "manifests/eval",
+        ],
+    );
     assert!(out.contains("12 episodes"), "{out}");
     let m = "manifests/eval/tiny.json";
     for dir in ["results-a", "results-b"] {
-        rpf(d, &["eval", "run", "--manifest", m, "--policy", "rpf", "--checkpoint", "runs/tiny/model", "--out", dir]);
+        rpf(
+            d,
+            &[
+                "eval",
+                "run",
+                "--manifest",
+                m,
+                "--policy",
+                "rpf",
+                "--checkpoint",
+                "runs/tiny/model",
+                "--out",
+                dir,
+            ],
+        );
     }
-    rpf(d, &["eval", "run", "--manifest", m, "--policy", "open-loop", "--out", "results-a"]);
+    rpf(
+        d,
+        &[
+            "eval",
+            "run",
+            "--manifest",
+            m,
+            "--policy",
+            "open-loop",
+            "--out",
+            "results-a",
+        ],
+    );
     let files = |dir: &str| {
-        let mut v: Vec<PathBuf> = std::fs::read_dir(d.join(dir).join("tiny")).unwrap().map(|e| e.unwrap().path()).collect();
+        let mut v: Vec<PathBuf> = std::fs::read_dir(d.join(dir).join("tiny"))
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .collect();
         v.sort();
         v
     };
@@ -78,14 +200,43 @@ fn the_whole_pipeline_runs_verifies_and_replays_identically() {
     assert_eq!(rpf_files.len(), 2, "{rpf_files:?}");
     for f in &rpf_files {
         let twin = d.join("results-a/tiny").join(f.file_name().unwrap());
-        assert!(read(f) == read(&twin), "{} replays identically", f.display());
+        assert!(
+            read(f) == read(&twin),
+            "{} replays identically",
+            f.display()
+        );
     }
     assert_eq!(files("results-a").len(), 4);
-    let out = rpf(d, &["eval", "run", "--manifest", m, "--policy", "open-loop", "--out", "results-a"]);
+    let out = rpf(
+        d,
+        &[
+            "eval",
+            "run",
+            "--manifest",
+            m,
+            "--policy",
+            "open-loop",
+            "--out",
+            "results-a",
+        ],
+    );
     assert!(out.contains("skipped"), "{out}");
 
     // Report.
-    rpf(d, &["eval", "report", "--results", "results-a", "--out", "results-a/report"]);
+    rpf(
+        d,
+        &[
+            "eval",
+            "report",
+            "--results",
+            "results-a",
+            "--out",
+            "results-a/report",
+        ],
+    );
     let report = String::from_utf8(read(&d.join("results-a/report/report.md"))).unwrap();
-    assert!(report.contains("### tiny") && report.contains("RPF") && report.contains("Open Loop"), "{report}");
+    assert!(
+        report.contains("### tiny") && report.contains("RPF") && report.contains("Open Loop"),
+        "{report}"
+    );
 }

@@ -88,11 +88,7 @@ impl LearnedPolicy for CheckpointPolicy {
         })
     }
 
-    fn begin<'a>(
-        &'a self,
-        _episode: &Episode,
-        rec: &EpisodeRecord,
-    ) -> Box<dyn EpisodeActor + 'a> {
+    fn begin<'a>(&'a self, _episode: &Episode, rec: &EpisodeRecord) -> Box<dyn EpisodeActor + 'a> {
         let controller = memory(rec)
             .and_then(|m| self.model.controller(&m))
             .map_err(|e| tracing::error!("policy checkpoint cannot start an episode: {e}"))

@@ -224,10 +224,9 @@ pub fn run(args: DatagenArgs) -> Result<()> {
             let range = opts.shards.clone().unwrap_or(0..cfg.shard_count());
             let total = u64::from(range.end - range.start) * u64::from(cfg.episodes_per_shard);
             let bar = progress_bar(total, &format!("episodes ({})", cfg.name));
-            let report =
-                run::run(&cfg, &behaviour, &opts, &|n| bar.inc(n)).with_context(|| {
-                    format!("making dataset {} from {}", cfg.name, config.display())
-                })?;
+            let report = run::run(&cfg, &behaviour, &opts, &|n| bar.inc(n)).with_context(|| {
+                format!("making dataset {} from {}", cfg.name, config.display())
+            })?;
             bar.finish_and_clear();
             println!(
                 "{}: {} shards built, {} skipped (already made and verified); {} episodes in {:.1} s ({:.1} episodes/s, {:.1} MB)",

@@ -142,8 +142,7 @@ pub fn run(args: TrainArgs) -> Result<()> {
     if let Some(b) = &bar {
         b.finish_and_clear();
     }
-    let report =
-        report.with_context(|| format!("training into {}", args.out.display()))?;
+    let report = report.with_context(|| format!("training into {}", args.out.display()))?;
     if report.interrupted {
         println!(
             "interrupted after step {} of {}; checkpoint written. Continue with: rpf train --out {} --resume",

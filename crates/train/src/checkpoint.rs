@@ -58,7 +58,11 @@ impl Best {
     /// ties broken by lower validation loss; earlier wins full ties.
     pub fn beats(&self, other: &Best) -> bool {
         let s = |b: &Best| b.success.unwrap_or(0.0);
-        let l = |b: &Best| b.val_loss.filter(|v| v.is_finite()).unwrap_or(f64::INFINITY);
+        let l = |b: &Best| {
+            b.val_loss
+                .filter(|v| v.is_finite())
+                .unwrap_or(f64::INFINITY)
+        };
         if s(self) != s(other) {
             return s(self) > s(other);
         }
@@ -250,11 +254,7 @@ pub fn read_state(dir: &Path) -> Result<TrainState, TrainError> {
 
 /// Read the checkpoint in `dir`: the model onto `device`, the optimizer
 /// state into `optimizer` (a fresh optimizer of the run's settings).
-pub fn read(
-    dir: &Path,
-    device: &Device,
-    optimizer: ModuleOptimizer,
-) -> Result<Loaded, TrainError> {
+pub fn read(dir: &Path, device: &Device, optimizer: ModuleOptimizer) -> Result<Loaded, TrainError> {
     let state = read_state(dir)?;
     let model_dir = dir.join(MODEL_DIR);
     let model = RpfModel::load(&model_dir, device).map_err(|source| TrainError::SavedModel {

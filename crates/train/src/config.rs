@@ -164,7 +164,9 @@ impl OptimConfig {
                 let span = total.saturating_sub(w).max(1);
                 let progress = (k.min(span) - 1) as f64 / (span.max(2) - 1) as f64;
                 self.min_lr
-                    + (self.lr - self.min_lr) * 0.5 * (1.0 + (std::f64::consts::PI * progress).cos())
+                    + (self.lr - self.min_lr)
+                        * 0.5
+                        * (1.0 + (std::f64::consts::PI * progress).cos())
             }
         }
     }
@@ -268,16 +270,19 @@ pub fn apply_overrides(
         };
         let parts: Vec<&str> = key.split('.').collect();
         if parts.iter().any(|p| p.is_empty()) {
-            return Err(invalid(path, format!("override key {key:?} is not a dotted path")));
+            return Err(invalid(
+                path,
+                format!("override key {key:?} is not a dotted path"),
+            ));
         }
         let mut t = &mut *table;
         for p in &parts[..parts.len() - 1] {
             let entry = t
                 .entry(p.to_string())
                 .or_insert_with(|| toml::Value::Table(toml::Table::new()));
-            t = entry
-                .as_table_mut()
-                .ok_or_else(|| invalid(path, format!("override {key:?}: {p:?} is not a section")))?;
+            t = entry.as_table_mut().ok_or_else(|| {
+                invalid(path, format!("override {key:?}: {p:?} is not a section"))
+            })?;
         }
         t.insert(parts[parts.len() - 1].to_string(), parsed);
     }
@@ -287,7 +292,8 @@ pub fn apply_overrides(
 impl TrainConfig {
     /// Read a config file and apply overrides (`path` names it in errors).
     pub fn read(path: &Path, overrides: &[String]) -> Result<Self, TrainError> {
-        let text = std::fs::read_to_string(path).map_err(crate::error::io_err("reading config", path))?;
+        let text =
+            std::fs::read_to_string(path).map_err(crate::error::io_err("reading config", path))?;
         Self::parse(&text, overrides, path)
     }
 
@@ -296,9 +302,11 @@ impl TrainConfig {
         let mut table: toml::Table =
             toml::from_str(text).map_err(|e| invalid(path, e.message().to_string()))?;
         apply_overrides(&mut table, overrides, path)?;
-        let c: TrainConfig = toml::Value::Table(table)
-            .try_into()
-            .map_err(|e: toml::de::Error| invalid(path, e.message().to_string()))?;
+        // Through text: the `toml::Value` deserializer of toml 0.9 lets
+        // unknown fields of nested tables pass, the text one refuses them.
+        let text = toml::to_string(&table).map_err(|e| invalid(path, e.to_string()))?;
+        let c: TrainConfig =
+            toml::from_str(&text).map_err(|e| invalid(path, e.message().to_string()))?;
         c.check().map_err(|m| invalid(path, m))?;
         Ok(c)
     }
@@ -325,14 +333,20 @@ impl TrainConfig {
             return Err("optim.gamma and optim.step_size must be positive".into());
         }
         if !(o.grad_clip_norm.is_finite() && o.grad_clip_norm >= 0.0) {
-            return Err(format!("optim.grad_clip_norm = {} must be >= 0", o.grad_clip_norm));
+            return Err(format!(
+                "optim.grad_clip_norm = {} must be >= 0",
+                o.grad_clip_norm
+            ));
         }
         if !(0.0..1.0).contains(&o.beta_1) || !(0.0..1.0).contains(&o.beta_2) || o.epsilon <= 0.0 {
-            return Err("optim.beta_1 and beta_2 must lie in [0, 1), epsilon must be positive".into());
+            return Err(
+                "optim.beta_1 and beta_2 must lie in [0, 1), epsilon must be positive".into(),
+            );
         }
         if self.val.every > 0 && self.val.manifest.is_none() && self.val.closed_loop_episodes == 0 {
             return Err(
-                "val.every > 0 needs val.manifest (val loss) or val.closed_loop_episodes > 0".into(),
+                "val.every > 0 needs val.manifest (val loss) or val.closed_loop_episodes > 0"
+                    .into(),
             );
         }
         if self.val.closed_loop_episodes > 0 && self.val.closed_loop_houses == 0 {
@@ -413,8 +427,11 @@ every = 0
         assert_eq!(back, c);
         assert_eq!(back.hash(), c.hash());
         let e = TrainConfig::parse(TEXT, &["optim.lrr=1".into()], p).unwrap_err();
-        assert!(e.to_string().contains("lrr") && e.to_string().contains("t.toml"), "{e}");
-        let e = TrainConfig::parse(TEXT, &["model.image_height=20".into()], p).unwrap_err();
+        assert!(
+            e.to_string().contains("lrr") && e.to_string().contains("t.toml"),
+            "{e}"
+        );
+        let e = TrainConfig::parse(TEXT, &["model.image_height=18".into()], p).unwrap_err();
         assert!(e.to_string().contains("divisible"), "{e}");
     }
 

@@ -211,7 +211,13 @@ fn load_window(
 ) -> Result<Window, TrainError> {
     let mut all = Vec::new();
     for entry in order.window_entries(epoch, window) {
-        all.extend(read_shard(&source.dir, &source.name, &entry, source.image, stop)?);
+        all.extend(read_shard(
+            &source.dir,
+            &source.name,
+            &entry,
+            source.image,
+            stop,
+        )?);
     }
     let mut slots: Vec<Option<EpisodeRecord>> = all.into_iter().map(Some).collect();
     let episodes = order
@@ -348,7 +354,10 @@ impl EpisodeStream {
                 self.next_window()?;
                 continue;
             }
-            let w = self.current.as_mut().ok_or_else(|| TrainError::Reader("no window".into()))?;
+            let w = self
+                .current
+                .as_mut()
+                .ok_or_else(|| TrainError::Reader("no window".into()))?;
             let i = self.cursor.position as usize;
             let ep = std::mem::replace(&mut w.episodes[i], empty_record());
             self.cursor.position += 1;
@@ -411,7 +420,9 @@ fn empty_record() -> EpisodeRecord {
 /// roll-outs of one demonstration) share one reference, so its images are
 /// encoded once.
 pub fn make_batch(records: &[EpisodeRecord]) -> Result<EpisodeBatch, TrainError> {
-    let first = records.first().ok_or_else(|| TrainError::Reader("empty batch".into()))?;
+    let first = records
+        .first()
+        .ok_or_else(|| TrainError::Reader("empty batch".into()))?;
     let (h, w) = (usize::from(first.height), usize::from(first.width));
     let j = records.iter().map(|r| r.ref_len()).max().unwrap_or(1);
     let t = records.iter().map(|r| r.steps()).max().unwrap_or(1);
@@ -462,7 +473,13 @@ pub fn true_progress(r: &EpisodeRecord) -> Vec<f32> {
     let mut targets: Vec<Pose> = r
         .path_poses
         .iter()
-        .map(|p| start.compose(&Pose::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]))))
+        .map(|p| {
+            start.compose(&Pose::new(
+                f64::from(p[0]),
+                f64::from(p[1]),
+                f64::from(p[2]),
+            ))
+        })
         .collect();
     let g = r.goal_world;
     let last_heading = targets.last().map_or(g[2], |p| p.theta);
@@ -518,8 +535,14 @@ mod tests {
             assert_eq!(seen, (0..7).collect::<Vec<u32>>());
         }
         assert_ne!(o.shard_order(0), o.shard_order(1));
-        assert_eq!(o.shard_order(1), DataOrder::new(5, entries(7), 3).shard_order(1));
-        assert_ne!(o.shard_order(0), DataOrder::new(6, entries(7), 3).shard_order(0));
+        assert_eq!(
+            o.shard_order(1),
+            DataOrder::new(5, entries(7), 3).shard_order(1)
+        );
+        assert_ne!(
+            o.shard_order(0),
+            DataOrder::new(6, entries(7), 3).shard_order(0)
+        );
         let mut e = o.episode_order(0, 1, 10);
         e.sort_unstable();
         assert_eq!(e, (0..10).collect::<Vec<_>>());

@@ -236,7 +236,11 @@ fn optimizer(cfg: &TrainConfig) -> ModuleOptimizer {
     a.init()
 }
 
-fn load_init(cfg: &TrainConfig, dir: &Path, device: &Device) -> Result<(RpfModel, ModelCard), TrainError> {
+fn load_init(
+    cfg: &TrainConfig,
+    dir: &Path,
+    device: &Device,
+) -> Result<(RpfModel, ModelCard), TrainError> {
     let saved = |source| TrainError::SavedModel {
         source,
         path: dir.to_path_buf(),
@@ -494,7 +498,9 @@ pub fn train(
     );
     let cursor = start.as_ref().map(|s| s.cursor).unwrap_or_default();
     if let Some(s) = &start {
-        let expected = order.shuffle_stream(s.cursor.epoch, s.cursor.window).state();
+        let expected = order
+            .shuffle_stream(s.cursor.epoch, s.cursor.window)
+            .state();
         if s.rng != expected {
             return Err(invalid(
                 "checkpoint",

@@ -94,7 +94,13 @@ fn interrupted_and_resumed_equals_uninterrupted_loss_for_loss() {
     // and, at step 3, the epoch boundary; the interruption falls mid-window.
     let cfg = config(
         &datasets(),
-        &["steps=6", "batch_size=3", "checkpoint.every=0", "val.every=2", "val.closed_loop_episodes=0"],
+        &[
+            "steps=6",
+            "batch_size=3",
+            "checkpoint.every=0",
+            "val.every=2",
+            "val.closed_loop_episodes=0",
+        ],
     );
     let t = tempfile::tempdir().unwrap();
     let (a, b) = (t.path().join("a"), t.path().join("b"));
@@ -114,7 +120,11 @@ fn interrupted_and_resumed_equals_uninterrupted_loss_for_loss() {
     let state = checkpoint::read_state(&b.join("checkpoint")).unwrap();
     assert_eq!(state.step, 3);
     assert_eq!(
-        (state.cursor.epoch, state.cursor.window, state.cursor.position),
+        (
+            state.cursor.epoch,
+            state.cursor.window,
+            state.cursor.position
+        ),
         (1, 0, 1),
         "9 episodes of 8 per epoch consumed"
     );
@@ -163,7 +173,11 @@ fn a_short_training_lowers_the_loss_and_validates_in_closed_loop() {
     let last: f64 = l[l.len() - 5..].iter().sum::<f64>() / 5.0;
     assert!(last < 0.7 * first, "loss {first} -> {last}");
     let steps: Vec<StepRecord> = read_jsonl(&out.join("metrics.jsonl")).unwrap();
-    assert!(steps.iter().all(|s| s.pointer_lag.is_some() && s.episodes_per_s > 0.0));
+    assert!(
+        steps
+            .iter()
+            .all(|s| s.pointer_lag.is_some() && s.episodes_per_s > 0.0)
+    );
     assert!(steps.iter().all(|s| (0.0..=1.0).contains(&s.accuracy)));
 
     let val: Vec<ValRecord> = read_jsonl(&out.join("val.jsonl")).unwrap();
@@ -172,7 +186,11 @@ fn a_short_training_lowers_the_loss_and_validates_in_closed_loop() {
         assert!(v.val_loss.unwrap().is_finite());
         let s = v.success.unwrap();
         assert!((0.0..=1.0).contains(&s));
-        let tasks: Vec<_> = v.closed_loop.iter().map(|c| (c.task.as_str(), c.episodes)).collect();
+        let tasks: Vec<_> = v
+            .closed_loop
+            .iter()
+            .map(|c| (c.task.as_str(), c.episodes))
+            .collect();
         assert_eq!(tasks, vec![("follow", 2), ("home", 2)]);
     }
     assert!(val.iter().any(|v| v.best));
@@ -187,7 +205,9 @@ fn a_short_training_lowers_the_loss_and_validates_in_closed_loop() {
     let again = rpf_train::run::run_config(&out).unwrap();
     assert_eq!(again.hash(), cfg.hash());
     let policy = rpf_eval::RpfPolicy::load(&out.join("model")).unwrap();
-    let best = val.iter().find(|v| v.best && val.iter().filter(|w| w.best).all(|w| w.step <= v.step));
+    let best = val
+        .iter()
+        .find(|v| v.best && val.iter().filter(|w| w.best).all(|w| w.step <= v.step));
     assert!(best.is_some());
 
     // DAgger-ready: a new run (e.g. on the next round's manifest) starts
@@ -196,14 +216,22 @@ fn a_short_training_lowers_the_loss_and_validates_in_closed_loop() {
     let init = out.join("model");
     let cfg2 = config(
         &datasets(),
-        &["steps=2", "val.every=0", &format!("model.init=\"{}\"", init.display())],
+        &[
+            "steps=2",
+            "val.every=0",
+            &format!("model.init=\"{}\"", init.display()),
+        ],
     );
     run(&cfg2, &next, Mode::Fresh).unwrap();
     let record: RunRecord =
         serde_json::from_slice(&std::fs::read(next.join("run.json")).unwrap()).unwrap();
     assert_eq!(record.init.unwrap().weights_blake3, policy.weights_hash());
     let l2 = losses(&next);
-    assert!(l2[0] < first, "starts from the trained weights: {} vs {first}", l2[0]);
+    assert!(
+        l2[0] < first,
+        "starts from the trained weights: {} vs {first}",
+        l2[0]
+    );
 }
 
 #[test]
@@ -266,7 +294,10 @@ fn a_nan_loss_stops_with_a_clear_message_before_any_poisoned_checkpoint() {
     let out = t.path().join("run");
     let err = run(&cfg, &out, Mode::Fresh).unwrap_err();
     let msg = err.to_string();
-    assert!(matches!(err, TrainError::NonFinite { step: 2, .. }), "{msg}");
+    assert!(
+        matches!(err, TrainError::NonFinite { step: 2, .. }),
+        "{msg}"
+    );
     assert!(
         msg.contains("step 2") && msg.contains("not finite") && msg.contains("last finite loss"),
         "{msg}"
@@ -282,11 +313,17 @@ fn a_nan_loss_stops_with_a_clear_message_before_any_poisoned_checkpoint() {
 fn mismatched_inputs_are_refused_with_the_file_named() {
     let t = tempfile::tempdir().unwrap();
     // The model's resolution must be the dataset camera's.
-    let cfg = config(&datasets(), &["model.image_height=64", "model.image_width=64"]);
+    let cfg = config(
+        &datasets(),
+        &["model.image_height=64", "model.image_width=64"],
+    );
     let out = t.path().join("res");
     let msg = run(&cfg, &out, Mode::Fresh).unwrap_err().to_string();
     assert!(msg.contains("32x32") && msg.contains("64x64"), "{msg}");
-    assert!(msg.contains(&fixture().manifest.display().to_string()), "{msg}");
+    assert!(
+        msg.contains(&fixture().manifest.display().to_string()),
+        "{msg}"
+    );
     assert!(!out.join("run.json").exists());
 
     // A run directory is not overwritten, and resumes only with its config.
