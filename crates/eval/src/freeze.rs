@@ -288,6 +288,21 @@ pub fn freeze(
             match sampler.sample(seed) {
                 Ok((mut ep, _)) => {
                     round_episode(&mut ep);
+                    // The replay measures geodesic distances to the goal
+                    // point in the execution world, so the point itself
+                    // must be free there (a changed world may have put
+                    // furniture on it while the goal region stays
+                    // reachable); and it replays the rounded poses, so
+                    // check reachability on those.
+                    let exec = &worlds[&(h, rkey(cfg.exec_r))];
+                    let goal = (ep.goal.x, ep.goal.y);
+                    let reachable = exec.geodesic_field(goal).is_ok()
+                        && exec.cost_field(goal).ok().is_some_and(|f| {
+                            exec.expert(&f).is_ok_and(|x| x.value(&ep.start).is_some())
+                        });
+                    if !reachable {
+                        continue;
+                    }
                     episodes.push(EvalEpisode {
                         setting: si,
                         episode: ep,

@@ -192,3 +192,39 @@ fn an_rpf_model_replays_deterministically_from_a_saved_directory() {
         serde_json::json!(p.weights_hash())
     );
 }
+
+/// The committed world-change suite replays: in every episode's execution
+/// world the goal point is free (the geodesic metrics are measured to it)
+/// and reachable from the start, although the demonstration was made in
+/// another world variant.
+#[test]
+fn every_committed_world_change_goal_is_free_and_reachable_in_its_execution_world() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../manifests/eval/world-change.json");
+    let m = EvalManifest::read(&path).unwrap();
+    let t = tempfile::tempdir().unwrap();
+    let scenes = scenes::resolve_all(&m, t.path(), &path).unwrap();
+    let mut worlds = std::collections::BTreeMap::new();
+    let mut changed = 0;
+    for (i, e) in m.episodes.iter().enumerate() {
+        let ep = &e.episode;
+        changed += usize::from(ep.exec_r != ep.demo_r);
+        let world = worlds
+            .entry((ep.scene_id.clone(), (ep.exec_r * 1000.0).round() as u32))
+            .or_insert_with(|| rpf_sim::world::World::build(&scenes[&ep.scene_id], ep.exec_r));
+        let goal = (ep.goal.x, ep.goal.y);
+        assert!(
+            world.geodesic_field(goal).is_ok(),
+            "episode {i}: goal {goal:?} is not free in {} at r = {}",
+            ep.scene_id,
+            ep.exec_r
+        );
+        let field = world.cost_field(goal).unwrap();
+        assert!(
+            world.expert(&field).unwrap().value(&ep.start).is_some(),
+            "episode {i}: goal unreachable in {} at r = {}",
+            ep.scene_id,
+            ep.exec_r
+        );
+    }
+    assert_eq!(changed, 400, "four of the five settings change the world");
+}
