@@ -9,7 +9,7 @@ TRAIN_HOUSES ?= 8
 VAL_HOUSES ?= 2
 TEST_HOUSES ?= 10
 
-.PHONY: all build scenes datagen train train-variants eval eval-baselines eval-rpf report trajectories \
+.PHONY: all build scenes datagen train train-variants train-long eval eval-baselines eval-rpf report trajectories \
 	paper paper-data paper-train test lint fmt bench clean-data
 
 all: scenes datagen train eval report trajectories
@@ -43,12 +43,17 @@ train-variants: datagen
 	  $(RPF) train --config configs/train/default.toml --variant $$v --out runs/$$v --resume || exit 1; \
 	done
 
+# The reproduction run (configs/train/long.toml): continues the `make train`
+# model for 1,500 more steps.
+train-long: train
+	$(RPF) train --config configs/train/long.toml --out runs/long --resume
+
 # Evaluation on the committed frozen manifests (test houses are regenerated
 # from their seeds where missing and checked by content hash). Each
 # (manifest, policy, weights) is run once: existing results are skipped.
 SUITES ?= base-follow base-home noise-follow noise-home obstacle-follow length-follow world-change
 BASELINES ?= open-loop servoing reconstruct expert
-RUNS ?= runs/default $(addprefix runs/,$(VARIANTS))
+RUNS ?= runs/default $(addprefix runs/,$(VARIANTS)) runs/long
 RESULTS ?= results
 
 eval: eval-baselines eval-rpf
@@ -77,16 +82,17 @@ TRAJ_EPISODES ?= base-follow:3 base-follow:17 base-home:3 base-home:17
 TRAJ_PNGS := $(foreach e,$(TRAJ_EPISODES),$(RESULTS)/trajectories/$(subst :,-,$(e)).png)
 trajectories: $(TRAJ_PNGS)
 
-runs/default/model/model.json:
-	@echo "runs/default has no trained model yet: run 'make train' first"; exit 1
+TRAJ_RUN ?= runs/default
+$(TRAJ_RUN)/model/model.json:
+	@echo "$(TRAJ_RUN) has no trained model yet: train it first (make train)"; exit 1
 
-$(RESULTS)/trajectories/%.png: runs/default/model/model.json | build
+$(RESULTS)/trajectories/%.png: $(TRAJ_RUN)/model/model.json | build
 	@mkdir -p $(dir $@)
 	@suite=$$(echo $* | sed 's/-[0-9]*$$//'); episode=$$(echo $* | sed 's/.*-//'); \
 	case $$suite in *home*) policies=open-loop,reconstruct,rpf;; *) policies=open-loop,servoing,reconstruct,rpf;; esac; \
 	echo "trajectories: $$suite episode $$episode ($$policies)"; \
 	$(RPF) eval trajectories --manifest manifests/eval/$$suite.json --episode $$episode \
-	  --policies $$policies --checkpoint runs/default/model --rollouts 5 --out $@
+	  --policies $$policies --checkpoint $(TRAJ_RUN)/model --rollouts 5 --out $@
 
 # Full-scale data (see configs/datagen/paper*.toml).
 paper-data: build

@@ -54,8 +54,11 @@ pub struct Best {
 }
 
 impl Best {
-    /// Whether `self` is better than `other`: higher closed-loop success,
-    /// ties broken by lower validation loss; earlier wins full ties.
+    /// Whether `self` is better than `other`: lower validation loss where
+    /// both have one (a small closed-loop set is too noisy to choose
+    /// weights by: 16 episodes move the success rate in steps of 1/16),
+    /// ties and runs without a validation manifest by higher closed-loop
+    /// success; earlier wins full ties.
     pub fn beats(&self, other: &Best) -> bool {
         let s = |b: &Best| b.success.unwrap_or(0.0);
         let l = |b: &Best| {
@@ -63,10 +66,10 @@ impl Best {
                 .filter(|v| v.is_finite())
                 .unwrap_or(f64::INFINITY)
         };
-        if s(self) != s(other) {
-            return s(self) > s(other);
+        if l(self) != l(other) {
+            return l(self) < l(other);
         }
-        l(self) < l(other)
+        s(self) > s(other)
     }
 }
 
@@ -291,4 +294,31 @@ pub fn read(dir: &Path, device: &Device, optimizer: ModuleOptimizer) -> Result<L
         state,
         dir: dir.to_path_buf(),
     })
+}
+
+#[cfg(test)]
+mod best_tests {
+    use super::Best;
+
+    fn b(step: u64, success: Option<f64>, val_loss: Option<f64>) -> Best {
+        Best {
+            step,
+            success,
+            val_loss,
+        }
+    }
+
+    #[test]
+    fn validation_loss_decides_and_closed_loop_success_breaks_ties() {
+        // A lower loss wins over a luckier closed-loop score.
+        assert!(b(300, Some(0.0), Some(0.78)).beats(&b(200, Some(0.125), Some(0.82))));
+        assert!(!b(200, Some(0.125), Some(0.82)).beats(&b(300, Some(0.0), Some(0.78))));
+        // Equal losses: success; full ties keep the earlier.
+        assert!(b(300, Some(0.5), Some(0.8)).beats(&b(200, Some(0.25), Some(0.8))));
+        assert!(!b(300, Some(0.5), Some(0.8)).beats(&b(200, Some(0.5), Some(0.8))));
+        // Without a validation manifest only success counts; a non-finite
+        // loss never wins.
+        assert!(b(300, Some(0.5), None).beats(&b(200, Some(0.25), None)));
+        assert!(!b(300, Some(0.9), Some(f64::NAN)).beats(&b(200, Some(0.1), Some(2.0))));
+    }
 }

@@ -28,8 +28,8 @@
 //!     model/            weights.bpk + model.json
 //!     optimizer.bin     Adam's state
 //!     state.json        step, data cursor, RNG state, lr position, best
-//!   model/              the best-validation model (by closed-loop success,
-//!                       ties by val loss), or the final one without
+//!   model/              the best-validation model (by validation loss,
+//!                       ties by closed-loop success), or the final one without
 //!                       validation: what `rpf eval run --policy rpf
 //!                       --checkpoint RUN_DIR/model` loads
 //! ```
