@@ -232,9 +232,9 @@ pub struct Panel {
 const PW: f64 = 230.0;
 const PH: f64 = 170.0;
 const ML: f64 = 62.0;
-const MT: f64 = 40.0;
+const MT: f64 = 58.0;
 const GAP_X: f64 = 28.0;
-const GAP_Y: f64 = 30.0;
+const GAP_Y: f64 = 46.0;
 
 /// Draw a grid of panels (rows x columns) with a shared legend; returns
 /// (SVG, PNG raster).
@@ -322,7 +322,9 @@ pub fn figure(panels: &[Vec<Panel>], legend: &[(String, Color)]) -> (String, ima
                 );
             }
             if ci == 0 {
-                c.text(4.0, y0 - 8.0, &p.ylabel, 12.0, black, Anchor::Start);
+                // Above the column titles on the first row.
+                let ly = if ri == 0 { y0 - 32.0 } else { y0 - 8.0 };
+                c.text(4.0, ly, &p.ylabel, 12.0, black, Anchor::Start);
             }
         }
     }
