@@ -44,7 +44,7 @@ train-variants: datagen
 	done
 
 # The reproduction run (configs/train/long.toml): continues the `make train`
-# model for 1,500 more steps.
+# model for 1,000 more steps.
 train-long: train
 	$(RPF) train --config configs/train/long.toml --out runs/long --resume
 
