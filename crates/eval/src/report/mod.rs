@@ -34,6 +34,16 @@ pub fn policy_style(name: &str) -> (String, Color, u32) {
     }
 }
 
+/// The display name of a collected policy name: its style's label, with
+/// the key prefix where one manifest holds several results of the policy
+/// (e.g. two RPF checkpoints: `RPF @e70fdb1a`).
+pub fn policy_label(name: &str) -> String {
+    match name.split_once('@') {
+        Some((p, key)) => format!("{} @{key}", policy_style(p).0),
+        None => policy_style(name).0,
+    }
+}
+
 /// Results files found under a results directory, by manifest then policy
 /// (a policy with several results on one manifest keeps its key prefix).
 pub fn collect(dir: &Path) -> Result<BTreeMap<String, BTreeMap<String, EvalResults>>, EvalError> {
@@ -109,7 +119,7 @@ pub fn base_table(all: &BTreeMap<String, BTreeMap<String, EvalResults>>) -> Stri
     let mut s = String::new();
     let _ = write!(s, "| |");
     for n in &names {
-        let _ = write!(s, " {} |", policy_style(n.split('@').next().unwrap_or(n)).0);
+        let _ = write!(s, " {} |", policy_label(n));
     }
     let _ = writeln!(s);
     let _ = write!(s, "|---|");
@@ -166,7 +176,7 @@ pub fn suite_tables(all: &BTreeMap<String, BTreeMap<String, EvalResults>>) -> St
         );
         let _ = write!(s, "| setting |");
         for n in &names {
-            let _ = write!(s, " {} |", policy_style(n.split('@').next().unwrap_or(n)).0);
+            let _ = write!(s, " {} |", policy_label(n));
         }
         let _ = writeln!(s);
         let _ = write!(s, "|---|");
@@ -390,7 +400,8 @@ pub fn sweep_figure(
             let mut axis = Axis::Base;
             for n in order(policies) {
                 let r = &policies[n];
-                let (disp, color, ord) = policy_style(n.split('@').next().unwrap_or(n));
+                let (_, color, ord) = policy_style(n.split('@').next().unwrap_or(n));
+                let disp = policy_label(n);
                 let mut pts = Vec::new();
                 for s in &r.settings {
                     axis = s.setting.axis;
@@ -477,4 +488,17 @@ pub fn trajectory_picture(
         lx += 30.0 + disp.len() as f64 * 8.0;
     }
     c.finish().1
+}
+
+#[cfg(test)]
+mod tests {
+    use super::policy_label;
+
+    #[test]
+    fn labels_name_the_policy_and_tell_checkpoints_apart() {
+        assert_eq!(policy_label("servoing"), "Visual Servoing");
+        assert_eq!(policy_label("rpf-no-visual-memory"), "RPF (no visual mem.)");
+        assert_eq!(policy_label("rpf@e70fdb1a"), "RPF @e70fdb1a");
+        assert_ne!(policy_label("rpf@e70fdb1a"), policy_label("rpf@0123abcd"));
+    }
 }
