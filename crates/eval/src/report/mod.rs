@@ -69,14 +69,30 @@ pub fn collect(dir: &Path) -> Result<BTreeMap<String, BTreeMap<String, EvalResul
         }
     }
     files.sort();
+    let mut all = Vec::new();
     for f in files {
-        let r = read_results(&f)?;
-        let by_policy = out.entry(r.manifest.clone()).or_default();
+        all.push(read_results(&f)?);
+    }
+    for r in all.iter() {
+        let same = all
+            .iter()
+            .filter(|o| o.manifest == r.manifest && o.policy.name == r.policy.name)
+            .count();
         let mut name = r.policy.name.clone();
-        if by_policy.contains_key(&name) {
-            name = format!("{name}@{}", r.key.short(8));
+        if same > 1 {
+            // Checkpoints by their weights (the same in every suite),
+            // other policies by the results key.
+            let tag = r
+                .policy
+                .key
+                .get("weights_blake3")
+                .and_then(|v| v.as_str())
+                .map_or_else(|| r.key.short(8), |h| h.chars().take(8).collect());
+            name = format!("{name}@{tag}");
         }
-        by_policy.insert(name, r);
+        out.entry(r.manifest.clone())
+            .or_default()
+            .insert(name, r.clone());
     }
     Ok(out)
 }
