@@ -2,7 +2,8 @@
 # end; every stage is incremental (content-addressed) and says what it skipped.
 
 CARGO ?= cargo
-RPF := target/release/rpf
+# The binary, wherever cargo puts it (CARGO_TARGET_DIR is honoured).
+RPF := $(or $(CARGO_TARGET_DIR),target)/release/rpf
 SCENES := datasets/scenes
 # Houses per split for the default run.
 TRAIN_HOUSES ?= 8
