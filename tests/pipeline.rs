@@ -80,6 +80,24 @@ fn the_whole_pipeline_runs_verifies_and_replays_identically() {
     assert!(metrics.lines().count() >= 8, "{metrics}");
     assert!(metrics.lines().all(|l| l.contains("\"loss\"")));
 
+    let out = rpf(
+        d,
+        &[
+            "train",
+            "--config",
+            train_cfg,
+            "--out",
+            "runs/tiny",
+            "--resume",
+        ],
+    );
+    assert!(out.contains("finished run (8 steps): skipped"), "{out}");
+    assert_eq!(
+        read(&d.join("runs/tiny/metrics.jsonl")),
+        metrics.as_bytes(),
+        "a finished run is left as it is"
+    );
+
     // A DAgger round: the trained model drives the roll-outs (mixed with the
     // expert), into its own dataset whose shard keys name the checkpoint;
     // training continues from the model on the new data.

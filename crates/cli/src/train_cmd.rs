@@ -89,6 +89,7 @@ pub fn run(args: TrainArgs) -> Result<()> {
 
     let mut bar: Option<ProgressBar> = None;
     let mut smoothed: Option<f64> = None;
+    let mut trained = 0u64;
     let report = train(&cfg, &args.out, mode, &stop, &mut |e| match e {
         Event::Start {
             step,
@@ -105,6 +106,7 @@ pub fn run(args: TrainArgs) -> Result<()> {
             bar = Some(b);
         }
         Event::Step(r) => {
+            trained += 1;
             let eps = smoothed.map_or(r.episodes_per_s, |s| 0.9 * s + 0.1 * r.episodes_per_s);
             smoothed = Some(eps);
             if let Some(b) = &bar {
@@ -149,6 +151,15 @@ pub fn run(args: TrainArgs) -> Result<()> {
             report.step,
             report.total,
             args.out.display()
+        );
+    } else if trained == 0 && report.step == report.total {
+        println!(
+            "{}: finished run ({} steps): skipped; model: {}",
+            args.out.display(),
+            report.total,
+            report
+                .model_dir
+                .map_or("-".to_string(), |d| d.display().to_string())
         );
     } else {
         println!(
