@@ -10,7 +10,7 @@ TRAIN_HOUSES ?= 8
 VAL_HOUSES ?= 2
 TEST_HOUSES ?= 10
 
-.PHONY: all build scenes datagen train train-variants train-long eval eval-baselines eval-rpf report trajectories \
+.PHONY: all build scenes datagen train train-variants train-long train-houses32 eval eval-baselines eval-rpf report trajectories \
 	paper paper-data paper-train test lint fmt bench clean-data
 
 all: scenes datagen train eval report trajectories
@@ -49,12 +49,18 @@ train-variants: datagen
 train-long: train
 	$(RPF) train --config configs/train/long.toml --out runs/long --resume
 
+# The default network on four times the training houses (32), from scratch.
+train-houses32: scenes
+	$(RPF) datagen --config configs/datagen/houses32.toml
+	$(RPF) datagen --config configs/datagen/default-val.toml
+	$(RPF) train --config configs/train/houses32.toml --out runs/houses32 --resume
+
 # Evaluation on the committed frozen manifests (test houses are regenerated
 # from their seeds where missing and checked by content hash). Each
 # (manifest, policy, weights) is run once: existing results are skipped.
 SUITES ?= base-follow base-home noise-follow noise-home obstacle-follow length-follow world-change
 BASELINES ?= open-loop servoing reconstruct expert
-RUNS ?= runs/default $(addprefix runs/,$(VARIANTS)) runs/long
+RUNS ?= runs/default $(addprefix runs/,$(VARIANTS)) runs/long runs/houses32
 RESULTS ?= results
 
 eval: eval-baselines eval-rpf
