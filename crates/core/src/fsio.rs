@@ -6,20 +6,26 @@ use std::path::{Path, PathBuf};
 
 use crate::ContentHash;
 
+/// A failed I/O operation on a file: what was being done, the file, and the
+/// underlying error. Every crate's error type holds this one.
+#[derive(Debug, thiserror::Error)]
+#[error("{op} failed: {source}: {}", path.display())]
+pub struct IoError {
+    /// What was being done.
+    pub op: &'static str,
+    /// The file concerned.
+    pub path: PathBuf,
+    /// The underlying error.
+    #[source]
+    pub source: io::Error,
+}
+
 /// Errors from file operations, each naming the file.
 #[derive(Debug, thiserror::Error)]
 pub enum FsError {
     /// An I/O operation failed.
-    #[error("{op} failed: {source}: {}", path.display())]
-    Io {
-        /// What was being done.
-        op: &'static str,
-        /// The file concerned.
-        path: PathBuf,
-        /// The underlying error.
-        #[source]
-        source: io::Error,
-    },
+    #[error(transparent)]
+    Io(#[from] IoError),
     /// A file's content does not have the expected hash.
     #[error("content hash mismatch: expected {expected}, found {found}: {}", path.display())]
     HashMismatch {
@@ -32,12 +38,17 @@ pub enum FsError {
     },
 }
 
-fn io_err<'a>(op: &'static str, path: &'a Path) -> impl FnOnce(io::Error) -> FsError + 'a {
-    move |source| FsError::Io {
+/// The [`IoError`] of `op` on `path`, for `map_err`.
+pub fn io_error<'a>(op: &'static str, path: &'a Path) -> impl FnOnce(io::Error) -> IoError + 'a {
+    move |source| IoError {
         op,
         path: path.to_path_buf(),
         source,
     }
+}
+
+fn io_err<'a>(op: &'static str, path: &'a Path) -> impl FnOnce(io::Error) -> FsError + 'a {
+    move |source| FsError::Io(io_error(op, path)(source))
 }
 
 /// A temporary path beside `path`, unique to this process and call.

@@ -107,11 +107,8 @@ pub struct ContentConfig<'a> {
 impl DatagenConfig {
     /// Parse and check a config file.
     pub fn read(path: &Path) -> Result<Self, DatagenError> {
-        let text = std::fs::read_to_string(path).map_err(|e| DatagenError::Io {
-            op: "reading config",
-            path: path.to_path_buf(),
-            source: e,
-        })?;
+        let text = std::fs::read_to_string(path)
+            .map_err(rpf_core::fsio::io_error("reading config", path))?;
         Self::parse(&text, path)
     }
 

@@ -6,16 +6,8 @@ use std::path::PathBuf;
 #[derive(Debug, thiserror::Error)]
 pub enum DatagenError {
     /// A file could not be read or written.
-    #[error("{op} failed: {source}: {}", path.display())]
-    Io {
-        /// What was being done.
-        op: &'static str,
-        /// The file concerned.
-        path: PathBuf,
-        /// The underlying error.
-        #[source]
-        source: std::io::Error,
-    },
+    #[error(transparent)]
+    Io(#[from] rpf_core::fsio::IoError),
     /// A file on disk does not match its manifest entry.
     #[error("content hash mismatch: expected {expected}, found {found}: {}", path.display())]
     HashMismatch {
@@ -59,9 +51,7 @@ pub enum DatagenError {
 impl From<rpf_core::fsio::FsError> for DatagenError {
     fn from(e: rpf_core::fsio::FsError) -> Self {
         match e {
-            rpf_core::fsio::FsError::Io { op, path, source } => {
-                DatagenError::Io { op, path, source }
-            }
+            rpf_core::fsio::FsError::Io(e) => DatagenError::Io(e),
             rpf_core::fsio::FsError::HashMismatch {
                 path,
                 expected,

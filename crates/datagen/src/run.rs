@@ -274,11 +274,7 @@ fn stale_files(dir: &Path, plans: &[ShardPlan]) -> Result<Vec<PathBuf>, DatagenE
         .map(|p| format!("{}.parquet", p.key.to_hex()))
         .collect();
     let mut out = Vec::new();
-    let rd = std::fs::read_dir(&shards).map_err(|e| DatagenError::Io {
-        op: "listing",
-        path: shards.clone(),
-        source: e,
-    })?;
+    let rd = std::fs::read_dir(&shards).map_err(rpf_core::fsio::io_error("listing", &shards))?;
     for e in rd.flatten() {
         let name = e.file_name().to_string_lossy().into_owned();
         if !owned.contains(&name) {
@@ -353,11 +349,7 @@ pub fn run(
     report.stale = stale_files(&dir, &plans)?;
     if opts.prune {
         for f in &report.stale {
-            std::fs::remove_file(f).map_err(|e| DatagenError::Io {
-                op: "removing stale shard",
-                path: f.clone(),
-                source: e,
-            })?;
+            std::fs::remove_file(f).map_err(rpf_core::fsio::io_error("removing stale shard", f))?;
         }
         report.pruned = std::mem::take(&mut report.stale);
     }

@@ -6,16 +6,8 @@ use std::path::PathBuf;
 #[derive(Debug, thiserror::Error)]
 pub enum EvalError {
     /// A file could not be read or written.
-    #[error("{op} failed: {source}: {}", path.display())]
-    Io {
-        /// What was being done.
-        op: &'static str,
-        /// The file concerned.
-        path: PathBuf,
-        /// The underlying error.
-        #[source]
-        source: std::io::Error,
-    },
+    #[error(transparent)]
+    Io(#[from] rpf_core::fsio::IoError),
     /// A manifest or results file is malformed.
     #[error("invalid {what}: {message}: {}", path.display())]
     Invalid {
@@ -57,7 +49,7 @@ pub enum EvalError {
 impl From<rpf_core::fsio::FsError> for EvalError {
     fn from(e: rpf_core::fsio::FsError) -> Self {
         match e {
-            rpf_core::fsio::FsError::Io { op, path, source } => EvalError::Io { op, path, source },
+            rpf_core::fsio::FsError::Io(e) => EvalError::Io(e),
             rpf_core::fsio::FsError::HashMismatch {
                 path,
                 expected,

@@ -327,11 +327,7 @@ pub fn read_results(path: &Path) -> Result<EvalResults, EvalError> {
 
 /// Read a per-episode JSONL file.
 pub fn read_episodes(path: &Path) -> Result<Vec<EpisodeResult>, EvalError> {
-    let text = std::fs::read_to_string(path).map_err(|e| EvalError::Io {
-        op: "reading",
-        path: path.to_path_buf(),
-        source: e,
-    })?;
+    let text = std::fs::read_to_string(path).map_err(rpf_core::fsio::io_error("reading", path))?;
     text.lines()
         .enumerate()
         .filter(|(_, l)| !l.trim().is_empty())

@@ -6,16 +6,8 @@ use std::path::PathBuf;
 #[derive(Debug, thiserror::Error)]
 pub enum SceneError {
     /// A file could not be read or written.
-    #[error("{op} failed: {source}: {}", path.display())]
-    Io {
-        /// What was being done.
-        op: &'static str,
-        /// The file concerned.
-        path: PathBuf,
-        /// The underlying error.
-        #[source]
-        source: std::io::Error,
-    },
+    #[error(transparent)]
+    Io(#[from] rpf_core::fsio::IoError),
     /// A required file does not exist.
     #[error("missing {what}: {}", path.display())]
     MissingFile {
@@ -112,14 +104,14 @@ impl SceneError {
         path: impl Into<PathBuf>,
     ) -> impl FnOnce(std::io::Error) -> Self {
         let path = path.into();
-        move |source| SceneError::Io { op, path, source }
+        move |source| SceneError::Io(rpf_core::fsio::IoError { op, path, source })
     }
 }
 
 impl From<rpf_core::fsio::FsError> for SceneError {
     fn from(e: rpf_core::fsio::FsError) -> Self {
         match e {
-            rpf_core::fsio::FsError::Io { op, path, source } => SceneError::Io { op, path, source },
+            rpf_core::fsio::FsError::Io(e) => SceneError::Io(e),
             rpf_core::fsio::FsError::HashMismatch {
                 path,
                 expected,

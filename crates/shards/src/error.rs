@@ -6,16 +6,8 @@ use std::path::PathBuf;
 #[derive(Debug, thiserror::Error)]
 pub enum ShardError {
     /// A file could not be read or written.
-    #[error("{op} failed: {source}: {}", path.display())]
-    Io {
-        /// What was being done.
-        op: &'static str,
-        /// The file concerned.
-        path: PathBuf,
-        /// The underlying error.
-        #[source]
-        source: std::io::Error,
-    },
+    #[error(transparent)]
+    Io(#[from] rpf_core::fsio::IoError),
     /// Parquet encoding or decoding failed, or a shard is malformed.
     #[error("bad shard: {message}: {}", path.display())]
     Parquet {
@@ -52,7 +44,7 @@ pub enum ShardError {
 impl From<rpf_core::fsio::FsError> for ShardError {
     fn from(e: rpf_core::fsio::FsError) -> Self {
         match e {
-            rpf_core::fsio::FsError::Io { op, path, source } => ShardError::Io { op, path, source },
+            rpf_core::fsio::FsError::Io(e) => ShardError::Io(e),
             rpf_core::fsio::FsError::HashMismatch {
                 path,
                 expected,

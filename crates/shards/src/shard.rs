@@ -548,11 +548,7 @@ impl std::fmt::Debug for ShardReader {
 impl ShardReader {
     /// Open a shard; checks the schema version.
     pub fn open(path: &Path) -> Result<Self, ShardError> {
-        let file = File::open(path).map_err(|e| ShardError::Io {
-            op: "opening shard",
-            path: path.to_path_buf(),
-            source: e,
-        })?;
+        let file = File::open(path).map_err(rpf_core::fsio::io_error("opening shard", path))?;
         Self::from_file(file, path)
     }
 

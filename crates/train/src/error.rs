@@ -6,16 +6,8 @@ use std::path::PathBuf;
 #[derive(Debug, thiserror::Error)]
 pub enum TrainError {
     /// A file could not be read or written.
-    #[error("{op} failed: {source}: {}", path.display())]
-    Io {
-        /// What was being done.
-        op: &'static str,
-        /// The file concerned.
-        path: PathBuf,
-        /// The underlying error.
-        #[source]
-        source: std::io::Error,
-    },
+    #[error(transparent)]
+    Io(#[from] rpf_core::fsio::IoError),
     /// A config, run record, checkpoint or metrics file is invalid or does
     /// not fit the run.
     #[error("invalid {what}: {message}: {}", path.display())]
@@ -111,7 +103,7 @@ pub enum TrainError {
 impl From<rpf_core::fsio::FsError> for TrainError {
     fn from(e: rpf_core::fsio::FsError) -> Self {
         match e {
-            rpf_core::fsio::FsError::Io { op, path, source } => TrainError::Io { op, path, source },
+            rpf_core::fsio::FsError::Io(e) => TrainError::Io(e),
             rpf_core::fsio::FsError::HashMismatch {
                 path,
                 expected,
@@ -129,9 +121,5 @@ pub(crate) fn io_err<'a>(
     op: &'static str,
     path: &'a std::path::Path,
 ) -> impl FnOnce(std::io::Error) -> TrainError + 'a {
-    move |source| TrainError::Io {
-        op,
-        path: path.to_path_buf(),
-        source,
-    }
+    move |source| TrainError::Io(rpf_core::fsio::io_error(op, path)(source))
 }
