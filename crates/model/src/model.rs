@@ -632,6 +632,37 @@ impl RpfModel {
     }
 }
 
+impl RpfModel {
+    /// Auxiliary pointer supervision (not in the paper; off unless a train
+    /// config sets a weight): the Huber loss (delta = 1 memory step) between
+    /// the pointer eta_t of each counted step and `target`, the robot's true
+    /// progress along the path in memory steps (`[B * T]`, row-major like
+    /// the batch), averaged over the counted steps. Without it nothing ties
+    /// eta to progress but the action loss, and the learned increment can
+    /// push the pointer past the end of the memory, where the read-out
+    /// weights exp(-|eta - j|) vanish and the memory is switched off.
+    pub fn pointer_loss(
+        &self,
+        output: &ForwardOutput,
+        batch: &BatchTensors,
+        target: Vec<f32>,
+    ) -> Result<Tensor<1>, ModelError> {
+        let [b, t] = output.eta.dims();
+        if target.len() != b * t {
+            return Err(ModelError::Data(format!(
+                "pointer targets: {} values for a {b} x {t} batch",
+                target.len()
+            )));
+        }
+        let target = Tensor::<2>::from_data(TensorData::new(target, [b, t]), &output.eta.device());
+        let a = (output.eta.clone() - target).abs();
+        let q = a.clone().clamp_max(1.0);
+        let huber = q.clone() * q.clone() * 0.5 + (a - q);
+        let steps = batch.counted_steps().max(1) as f32;
+        Ok((huber * batch.counts.clone()).sum() / steps)
+    }
+}
+
 /// Fraction of counted steps whose argmax action is in the good set.
 fn accuracy(logits: &Tensor<3>, good: &[u8], counts: &[bool]) -> Result<f64, ModelError> {
     let values: Vec<f32> = logits

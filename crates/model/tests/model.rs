@@ -106,6 +106,44 @@ fn attention_peaks_at_the_pointer() {
 }
 
 #[test]
+fn pointer_loss_is_the_huber_distance_to_the_target_over_counted_steps() {
+    let batch = ragged_batch();
+    let model = RpfModel::new(&tiny(Variant::Rpf), &plain()).unwrap();
+    let t = model.prepare(&batch).unwrap();
+    let out = model.forward(&t);
+    let eta = host(out.eta.clone());
+    let counted = t.counted_steps();
+    assert!(
+        counted > 0 && counted < eta.len(),
+        "ragged batch has padding"
+    );
+    let loss = |shift: f32| {
+        let target: Vec<f32> = eta.iter().map(|e| e + shift).collect();
+        host(model.pointer_loss(&out, &t, target).unwrap())[0]
+    };
+    // On target: zero; inside the quadratic zone 0.5 d^2; outside |d| - 0.5.
+    assert!(loss(0.0).abs() < 1e-6);
+    assert!((loss(0.5) - 0.125).abs() < 1e-5, "{}", loss(0.5));
+    assert!((loss(-3.0) - 2.5).abs() < 1e-5, "{}", loss(-3.0));
+    // Padding does not count: a wild target there changes nothing.
+    let mut target = eta.clone();
+    let [b, steps] = out.eta.dims();
+    for e in 0..b {
+        for s in 0..steps {
+            if !batch.counts(e, s) {
+                target[e * steps + s] += 100.0;
+            }
+        }
+    }
+    assert!(host(model.pointer_loss(&out, &t, target).unwrap())[0].abs() < 1e-6);
+    // A target of the wrong size is refused.
+    assert!(matches!(
+        model.pointer_loss(&out, &t, vec![0.0; 3]),
+        Err(ModelError::Data(_))
+    ));
+}
+
+#[test]
 fn increments_lie_in_open_interval_and_are_one_when_constant() {
     let batch = ragged_batch();
     for v in [Variant::Rpf, Variant::NoVisualMemory, Variant::NoRecurrence] {

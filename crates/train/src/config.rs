@@ -121,6 +121,12 @@ pub struct OptimConfig {
     /// per-tensor norm clipping); 0 turns clipping off.
     #[serde(default)]
     pub grad_clip_norm: f64,
+    /// Weight of the auxiliary pointer loss (Huber between the memory
+    /// pointer and the robot's true progress along the path, see
+    /// `RpfModel::pointer_loss`); 0, the paper's training, leaves it out.
+    /// Only the pointer variants use it.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub pointer_loss: f64,
     /// Adam beta_1.
     #[serde(default = "default_beta_1")]
     pub beta_1: f64,
@@ -132,6 +138,9 @@ pub struct OptimConfig {
     pub epsilon: f64,
 }
 
+fn is_zero(x: &f64) -> bool {
+    *x == 0.0
+}
 fn default_step_size() -> u64 {
     1000
 }
@@ -331,6 +340,12 @@ impl TrainConfig {
         }
         if !(o.gamma.is_finite() && o.gamma > 0.0) || o.step_size == 0 {
             return Err("optim.gamma and optim.step_size must be positive".into());
+        }
+        if !(o.pointer_loss.is_finite() && o.pointer_loss >= 0.0) {
+            return Err(format!(
+                "optim.pointer_loss = {} must be >= 0",
+                o.pointer_loss
+            ));
         }
         if !(o.grad_clip_norm.is_finite() && o.grad_clip_norm >= 0.0) {
             return Err(format!(

@@ -505,6 +505,18 @@ pub fn true_progress(r: &EpisodeRecord) -> Vec<f32> {
         .collect()
 }
 
+/// [`true_progress`] of each episode laid out `[B * T]` like a batch of
+/// `steps` padded steps (0 on the padding, which no loss counts).
+pub fn progress_targets(records: &[EpisodeRecord], steps: usize) -> Vec<f32> {
+    let mut out = vec![0.0f32; records.len() * steps];
+    for (b, r) in records.iter().enumerate() {
+        for (t, p) in true_progress(r).into_iter().enumerate().take(steps) {
+            out[b * steps + t] = p;
+        }
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -34,6 +34,10 @@ pub struct StepRecord {
     pub pointer_lag: Option<f64>,
     /// Mean absolute pointer error, in memory steps.
     pub pointer_error: Option<f64>,
+    /// The auxiliary pointer loss of the batch (unweighted), when the
+    /// config trains with one (`optim.pointer_loss > 0`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pointer_loss: Option<f64>,
     /// Learning rate of the update.
     pub lr: f64,
     /// Episodes in the batch.

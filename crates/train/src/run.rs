@@ -19,7 +19,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::checkpoint::{self, Best, TrainState};
 use crate::config::TrainConfig;
-use crate::data::{Cursor, DataOrder, DatasetSource, EpisodeStream, make_batch, read_shard};
+use crate::data::{
+    Cursor, DataOrder, DatasetSource, EpisodeStream, make_batch, progress_targets, read_shard,
+};
 use crate::error::{TrainError, io_err};
 use crate::metrics::{Jsonl, METRICS_FILE, StepRecord, VAL_FILE, ValRecord};
 use crate::validate::{self, host, pointer_lag, scalar};
@@ -564,7 +566,15 @@ pub fn train(
         } else {
             (None, None)
         };
-        let grads = GradientsParams::from_grads(loss.loss.backward(), &model);
+        let mut objective = loss.loss.clone();
+        let mut pointer_loss = None;
+        if uses_pointer && cfg.optim.pointer_loss > 0.0 {
+            let target = progress_targets(&records, batch.steps);
+            let p = model.pointer_loss(&output, &tensors, target)?;
+            pointer_loss = Some(scalar(p.clone())?);
+            objective = objective + p * (cfg.optim.pointer_loss as f32);
+        }
+        let grads = GradientsParams::from_grads(objective.backward(), &model);
         model = optim.step(lr, model, grads);
         step = next;
         last_loss = Some(value);
@@ -577,6 +587,7 @@ pub fn train(
             accuracy: loss.accuracy,
             pointer_lag: lag,
             pointer_error: err,
+            pointer_loss,
             lr,
             episodes: records.len(),
             counted_steps: loss.steps,

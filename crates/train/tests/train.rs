@@ -235,6 +235,61 @@ fn a_short_training_lowers_the_loss_and_validates_in_closed_loop() {
 }
 
 #[test]
+fn the_pointer_loss_keeps_the_pointer_on_the_path() {
+    let extra = [
+        "steps=30",
+        "batch_size=4",
+        "optim.warmup_steps=0",
+        "optim.schedule=\"constant\"",
+        "checkpoint.every=0",
+        "val.every=0",
+    ];
+    let errors = |weight: &str| {
+        let mut o = extra.to_vec();
+        let w = format!("optim.pointer_loss={weight}");
+        o.push(&w);
+        let cfg = config(&datasets(), &o);
+        let t = tempfile::tempdir().unwrap();
+        let out = t.path().join("run");
+        run(&cfg, &out, Mode::Fresh).unwrap();
+        let steps: Vec<StepRecord> = read_jsonl(&out.join("metrics.jsonl")).unwrap();
+        (cfg, steps)
+    };
+    let (plain_cfg, plain) = errors("0.0");
+    let (cfg, supervised) = errors("1.0");
+    // Off by default and then absent from the resolved config, so the runs
+    // made before the option existed keep their config hashes.
+    assert!(plain.iter().all(|s| s.pointer_loss.is_none()));
+    assert!(!plain_cfg.to_toml().contains("pointer_loss"));
+    assert!(cfg.to_toml().contains("pointer_loss = 1.0"));
+    assert_ne!(plain_cfg.hash(), cfg.hash());
+    assert!(supervised.iter().all(|s| s.pointer_loss.is_some()));
+    let mean =
+        |s: &[StepRecord]| s.iter().map(|r| r.pointer_error.unwrap()).sum::<f64>() / s.len() as f64;
+    let tail = |s: &[StepRecord]| mean(&s[s.len() - 10..]);
+    assert!(
+        tail(&supervised) < 0.5 * tail(&plain),
+        "pointer error: {} supervised vs {} plain",
+        tail(&supervised),
+        tail(&plain)
+    );
+    assert!(tail(&supervised) < mean(&supervised[..5]));
+    // A negative weight is refused.
+    let mut o = extra.to_vec();
+    o.push("optim.pointer_loss=-1.0");
+    let f = fixture();
+    let over: Vec<String> = [
+        format!("data.manifest=\"{}\"", f.manifest.display()),
+        format!("val.manifest=\"{}\"", f.manifest.display()),
+    ]
+    .into_iter()
+    .chain(o.iter().map(|s| s.to_string()))
+    .collect();
+    let err = TrainConfig::read(&repo().join("configs/train/tiny.toml"), &over).unwrap_err();
+    assert!(err.to_string().contains("pointer_loss"), "{err}");
+}
+
+#[test]
 fn a_corrupt_shard_stops_training_naming_it_and_keeps_the_checkpoint() {
     // A copy of the dataset whose second shard in the epoch-0 order is damaged.
     let t = tempfile::tempdir().unwrap();
