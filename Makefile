@@ -10,7 +10,7 @@ TRAIN_HOUSES ?= 8
 VAL_HOUSES ?= 2
 TEST_HOUSES ?= 10
 
-.PHONY: all build scenes datagen train train-variants train-long train-houses32 eval eval-baselines eval-rpf report trajectories \
+.PHONY: all build scenes datagen train train-variants train-long train-houses32 train-pointer train-dagger eval eval-baselines eval-rpf report trajectories \
 	paper paper-data paper-train test lint fmt bench clean-data
 
 all: scenes datagen train eval report trajectories
@@ -55,12 +55,30 @@ train-houses32: scenes
 	$(RPF) datagen --config configs/datagen/default-val.toml
 	$(RPF) train --config configs/train/houses32.toml --out runs/houses32 --resume
 
+# The same data and network with the auxiliary pointer loss
+# (configs/train/houses32-pointer.toml), and RPF without visual memory
+# trained the same way for the comparison.
+train-pointer: scenes
+	$(RPF) datagen --config configs/datagen/houses32.toml
+	$(RPF) datagen --config configs/datagen/default-val.toml
+	$(RPF) train --config configs/train/houses32-pointer.toml --out runs/pointer --resume
+	$(RPF) train --config configs/train/houses32-pointer.toml --variant no-visual-memory --set steps=$(NVM_POINTER_STEPS) --out runs/pointer-no-visual-memory --resume
+NVM_POINTER_STEPS ?= 600
+
+# One DAgger round: roll-outs of the runs/houses32 model mixed with the
+# expert (beta 0.5) on new references in the 32 training houses, then the
+# runs/pointer model continued on them.
+DAGGER_POLICY ?= runs/houses32/model
+train-dagger: train-houses32 train-pointer
+	$(RPF) datagen --config configs/datagen/houses32-dagger1.toml --policy-checkpoint $(DAGGER_POLICY) --beta 0.5
+	$(RPF) train --config configs/train/pointer-dagger1.toml --out runs/pointer-dagger1 --resume
+
 # Evaluation on the committed frozen manifests (test houses are regenerated
 # from their seeds where missing and checked by content hash). Each
 # (manifest, policy, weights) is run once: existing results are skipped.
 SUITES ?= base-follow base-home noise-follow noise-home obstacle-follow length-follow world-change
 BASELINES ?= open-loop servoing reconstruct expert
-RUNS ?= runs/default $(addprefix runs/,$(VARIANTS)) runs/long runs/houses32
+RUNS ?= runs/default $(addprefix runs/,$(VARIANTS)) runs/long runs/houses32 runs/pointer runs/pointer-no-visual-memory runs/pointer-dagger1
 RESULTS ?= results
 
 eval: eval-baselines eval-rpf
