@@ -214,6 +214,28 @@ pub struct ValConfig {
     /// Root of generated scenes (missing validation houses are generated there).
     #[serde(default = "default_scenes")]
     pub scenes: PathBuf,
+    /// Which validated model `RUN_DIR/model` keeps.
+    #[serde(default, skip_serializing_if = "Keep::is_default")]
+    pub keep: Keep,
+}
+
+/// Which validated model a run keeps in `RUN_DIR/model`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Keep {
+    /// The lowest validation loss (ties: closed-loop success).
+    #[default]
+    Best,
+    /// The last validated one, i.e. the final weights. For DAgger rounds:
+    /// their data comes from the learner's own mistakes, so a validation
+    /// set of expert roll-outs prefers the weights that moved least.
+    Last,
+}
+
+impl Keep {
+    fn is_default(&self) -> bool {
+        *self == Keep::Best
+    }
 }
 
 fn default_loss_episodes() -> usize {

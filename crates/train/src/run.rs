@@ -18,7 +18,7 @@ use rpf_shards::{DatasetManifest, EpisodeRecord};
 use serde::{Deserialize, Serialize};
 
 use crate::checkpoint::{self, Best, TrainState};
-use crate::config::TrainConfig;
+use crate::config::{Keep, TrainConfig};
 use crate::data::{
     Cursor, DataOrder, DatasetSource, EpisodeStream, make_batch, progress_targets, read_shard,
 };
@@ -616,7 +616,7 @@ pub fn train(
                 success: closed.as_ref().map(|c| c.1),
                 val_loss: loss.map(|l| l.loss),
             };
-            let is_best = best.is_none_or(|b| this.beats(&b));
+            let is_best = cfg.val.keep == Keep::Last || best.is_none_or(|b| this.beats(&b));
             if is_best && checkpoint::weights_finite(&model) {
                 write_model_dir(out, &model)?;
                 wrote_model = true;

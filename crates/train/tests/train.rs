@@ -290,6 +290,45 @@ fn the_pointer_loss_keeps_the_pointer_on_the_path() {
 }
 
 #[test]
+fn keep_last_keeps_the_final_weights_and_best_the_lowest_validation_loss() {
+    let t = tempfile::tempdir().unwrap();
+    let weights = |dir: &Path| rpf_eval::RpfPolicy::load(dir).unwrap().weights_hash();
+    let mut kept = Vec::new();
+    for keep in ["best", "last"] {
+        let cfg = config(
+            &datasets(),
+            &[
+                "steps=6",
+                "batch_size=2",
+                "checkpoint.every=0",
+                "val.every=2",
+                "val.closed_loop_episodes=0",
+                &format!("val.keep=\"{keep}\""),
+            ],
+        );
+        assert_eq!(cfg.to_toml().contains("keep"), keep == "last");
+        let out = t.path().join(keep);
+        run(&cfg, &out, Mode::Fresh).unwrap();
+        let val: Vec<ValRecord> = read_jsonl(&out.join("val.jsonl")).unwrap();
+        let final_weights = weights(&out.join("checkpoint/model"));
+        let kept_step = val.iter().rev().find(|v| v.best).unwrap().step;
+        if keep == "last" {
+            assert!(val.iter().all(|v| v.best));
+            assert_eq!(weights(&out.join("model")), final_weights);
+        } else {
+            let lowest = val
+                .iter()
+                .min_by(|a, b| a.val_loss.unwrap().total_cmp(&b.val_loss.unwrap()))
+                .unwrap();
+            assert_eq!(kept_step, lowest.step);
+            assert_eq!(weights(&out.join("model")) == final_weights, kept_step == 6);
+        }
+        kept.push(kept_step);
+    }
+    assert_eq!(kept[1], 6);
+}
+
+#[test]
 fn a_corrupt_shard_stops_training_naming_it_and_keeps_the_checkpoint() {
     // A copy of the dataset whose second shard in the epoch-0 order is damaged.
     let t = tempfile::tempdir().unwrap();
