@@ -78,7 +78,9 @@ train-dagger: train-houses32 train-pointer
 # (manifest, policy, weights) is run once: existing results are skipped.
 SUITES ?= base-follow base-home noise-follow noise-home obstacle-follow length-follow world-change
 BASELINES ?= open-loop servoing reconstruct expert
-RUNS ?= runs/default $(addprefix runs/,$(VARIANTS)) runs/long runs/houses32 runs/pointer runs/pointer-no-visual-memory runs/pointer-dagger1
+# (runs/pointer-dagger1/checkpoint: the DAgger round's final weights; its
+# model/ is its lowest validation loss, step 100.)
+RUNS ?= runs/default $(addprefix runs/,$(VARIANTS)) runs/long runs/houses32 runs/pointer runs/pointer-no-visual-memory runs/pointer-dagger1/checkpoint
 RESULTS ?= results
 
 eval: eval-baselines eval-rpf
