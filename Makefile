@@ -10,7 +10,7 @@ TRAIN_HOUSES ?= 8
 VAL_HOUSES ?= 2
 TEST_HOUSES ?= 10
 
-.PHONY: all build scenes datagen train train-variants train-long train-houses32 train-pointer train-dagger eval eval-baselines eval-rpf report trajectories \
+.PHONY: all build scenes datagen train train-variants train-long train-houses32 train-pointer train-dagger train-dagger2 eval eval-baselines eval-rpf report trajectories \
 	paper paper-data paper-train test lint fmt bench clean-data
 
 all: scenes datagen train eval report trajectories
@@ -73,6 +73,13 @@ train-dagger: train-houses32 train-pointer
 	$(RPF) datagen --config configs/datagen/houses32-dagger1.toml --policy-checkpoint $(DAGGER_POLICY) --beta 0.5
 	$(RPF) train --config configs/train/pointer-dagger1.toml --out runs/pointer-dagger1 --resume
 
+# The second round: roll-outs of the first round's final weights (its
+# checkpoint; its model/ is its lowest validation loss, step 100), beta 0.3,
+# then those weights continued on them, keeping the final ones.
+train-dagger2: train-dagger
+	$(RPF) datagen --config configs/datagen/houses32-dagger2.toml --policy-checkpoint runs/pointer-dagger1/checkpoint/model --beta 0.3
+	$(RPF) train --config configs/train/pointer-dagger2.toml --out runs/pointer-dagger2 --resume
+
 # Evaluation on the committed frozen manifests (test houses are regenerated
 # from their seeds where missing and checked by content hash). Each
 # (manifest, policy, weights) is run once: existing results are skipped.
@@ -80,7 +87,7 @@ SUITES ?= base-follow base-home noise-follow noise-home obstacle-follow length-f
 BASELINES ?= open-loop servoing reconstruct expert
 # (runs/pointer-dagger1/checkpoint: the DAgger round's final weights; its
 # model/ is its lowest validation loss, step 100.)
-RUNS ?= runs/default $(addprefix runs/,$(VARIANTS)) runs/long runs/houses32 runs/pointer runs/pointer-no-visual-memory runs/pointer-dagger1/checkpoint
+RUNS ?= runs/default $(addprefix runs/,$(VARIANTS)) runs/long runs/houses32 runs/pointer runs/pointer-no-visual-memory runs/pointer-dagger1/checkpoint runs/pointer-dagger2
 RESULTS ?= results
 
 eval: eval-baselines eval-rpf
