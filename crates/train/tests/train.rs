@@ -329,6 +329,26 @@ fn keep_last_keeps_the_final_weights_and_best_the_lowest_validation_loss() {
 }
 
 #[test]
+fn every_committed_config_parses_and_validates() {
+    let mut n = 0;
+    for (dir, train_configs) in [("configs/train", true), ("configs/datagen", false)] {
+        for e in std::fs::read_dir(repo().join(dir)).unwrap() {
+            let path = e.unwrap().path();
+            if path.extension().is_none_or(|x| x != "toml") {
+                continue;
+            }
+            if train_configs {
+                TrainConfig::read(&path, &[]).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+            } else {
+                DatagenConfig::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+            }
+            n += 1;
+        }
+    }
+    assert!(n >= 10, "{n} configs");
+}
+
+#[test]
 fn a_corrupt_shard_stops_training_naming_it_and_keeps_the_checkpoint() {
     // A copy of the dataset whose second shard in the epoch-0 order is damaged.
     let t = tempfile::tempdir().unwrap();
