@@ -10,7 +10,7 @@ TRAIN_HOUSES ?= 8
 VAL_HOUSES ?= 2
 TEST_HOUSES ?= 10
 
-.PHONY: all build scenes datagen train train-variants train-long train-houses32 train-pointer train-dagger train-dagger2 eval eval-baselines eval-rpf report trajectories \
+.PHONY: all build scenes datagen train train-variants train-long data-houses32 train-houses32 train-pointer train-dagger train-dagger2 eval eval-baselines eval-rpf report trajectories \
 	paper paper-data paper-train test lint fmt bench clean-data
 
 all: scenes datagen train eval report trajectories
@@ -49,18 +49,19 @@ train-variants: datagen
 train-long: train
 	$(RPF) train --config configs/train/long.toml --out runs/long --resume
 
-# The default network on four times the training houses (32), from scratch.
-train-houses32: scenes
+# Four times the training houses (32), and the validation data.
+data-houses32: scenes
 	$(RPF) datagen --config configs/datagen/houses32.toml
 	$(RPF) datagen --config configs/datagen/default-val.toml
+
+# The default network on the 32 houses, from scratch.
+train-houses32: data-houses32
 	$(RPF) train --config configs/train/houses32.toml --out runs/houses32 --resume
 
 # The same data and network with the auxiliary pointer loss
 # (configs/train/houses32-pointer.toml), and RPF without visual memory
 # trained the same way for the comparison.
-train-pointer: scenes
-	$(RPF) datagen --config configs/datagen/houses32.toml
-	$(RPF) datagen --config configs/datagen/default-val.toml
+train-pointer: data-houses32
 	$(RPF) train --config configs/train/houses32-pointer.toml --out runs/pointer --resume
 	$(RPF) train --config configs/train/houses32-pointer.toml --variant no-visual-memory --set steps=$(NVM_POINTER_STEPS) --out runs/pointer-no-visual-memory --resume
 NVM_POINTER_STEPS ?= 600

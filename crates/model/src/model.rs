@@ -630,9 +630,7 @@ impl RpfModel {
             steps,
         })
     }
-}
 
-impl RpfModel {
     /// Auxiliary pointer supervision (not in the paper; off unless a train
     /// config sets a weight): the Huber loss (delta = 1 memory step) between
     /// the pointer eta_t of each counted step and `target`, the robot's true

@@ -559,20 +559,18 @@ pub fn train(
                 checkpoint: last_checkpoint,
             });
         }
-        let (lag, err) = if uses_pointer {
-            let eta = host(output.eta.clone())?;
-            let (l, e) = pointer_lag(&records, &eta, batch.steps);
-            (Some(l), Some(e))
-        } else {
-            (None, None)
-        };
         let mut objective = loss.loss.clone();
-        let mut pointer_loss = None;
-        if uses_pointer && cfg.optim.pointer_loss > 0.0 {
-            let target = progress_targets(&records, batch.steps);
-            let p = model.pointer_loss(&output, &tensors, target)?;
-            pointer_loss = Some(scalar(p.clone())?);
-            objective = objective + p * (cfg.optim.pointer_loss as f32);
+        let (mut lag, mut err, mut pointer_loss) = (None, None, None);
+        if uses_pointer {
+            let eta = host(output.eta.clone())?;
+            let progress = progress_targets(&records, batch.steps);
+            let (l, e) = pointer_lag(&records, &progress, &eta, batch.steps);
+            (lag, err) = (Some(l), Some(e));
+            if cfg.optim.pointer_loss > 0.0 {
+                let p = model.pointer_loss(&output, &tensors, progress)?;
+                pointer_loss = Some(scalar(p.clone())?);
+                objective = objective + p * (cfg.optim.pointer_loss as f32);
+            }
         }
         let grads = GradientsParams::from_grads(objective.backward(), &model);
         model = optim.step(lr, model, grads);

@@ -13,7 +13,7 @@ use rpf_scenes::{Camera, Scene};
 use rpf_shards::EpisodeRecord;
 use rpf_sim::metrics::BootstrapConfig;
 
-use crate::data::{make_batch, true_progress};
+use crate::data::{make_batch, progress_targets};
 use crate::error::TrainError;
 use crate::metrics::ClosedLoop;
 
@@ -31,12 +31,18 @@ pub struct LossSummary {
 }
 
 /// Mean (true progress - eta) and mean |true progress - eta| over the
-/// valid steps of a batch, from the forward's `[B, T]` pointer values.
-pub fn pointer_lag(records: &[EpisodeRecord], eta: &[f32], steps: usize) -> (f64, f64) {
+/// valid steps of a batch, from the forward's `[B, T]` pointer values and
+/// the batch's [`progress_targets`].
+pub fn pointer_lag(
+    records: &[EpisodeRecord],
+    progress: &[f32],
+    eta: &[f32],
+    steps: usize,
+) -> (f64, f64) {
     let (mut sum, mut abs, mut n) = (0.0f64, 0.0f64, 0usize);
     for (b, r) in records.iter().enumerate() {
-        for (t, p) in true_progress(r).into_iter().enumerate() {
-            let d = f64::from(p) - f64::from(eta[b * steps + t]);
+        for i in b * steps..b * steps + r.steps().min(steps) {
+            let d = f64::from(progress[i]) - f64::from(eta[i]);
             sum += d;
             abs += d.abs();
             n += 1;
@@ -83,7 +89,8 @@ pub fn loss_over(
         counted += l.steps;
         if model.variant().uses_pointer() {
             let eta = host(out.eta)?;
-            let (m, _) = pointer_lag(chunk, &eta, batch.steps);
+            let progress = progress_targets(chunk, batch.steps);
+            let (m, _) = pointer_lag(chunk, &progress, &eta, batch.steps);
             let n: usize = chunk.iter().map(|r| r.steps()).sum();
             lag += m * n as f64;
             lag_n += n;
