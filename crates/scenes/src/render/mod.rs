@@ -176,6 +176,11 @@ impl Default for Camera {
 }
 
 impl Camera {
+    /// The image size.
+    pub fn size(&self) -> rpf_core::ImageSize {
+        rpf_core::ImageSize::new(self.width, self.height)
+    }
+
     /// Focal length in pixels (the same along x and y); the field of view
     /// is taken within [0.001, 179] degrees.
     pub fn focal_px(&self) -> f32 {
