@@ -24,7 +24,8 @@ pub enum SceneError {
         /// The sidecar file.
         path: PathBuf,
     },
-    /// The OBJ file is malformed.
+    /// The OBJ file is malformed. (Without a known line the message just
+    /// leaves the line out, hence the empty default.)
     #[error("malformed OBJ{}: {message}: {}", line.map(|l| format!(" at line {l}")).unwrap_or_default(), path.display())]
     MalformedObj {
         /// What is wrong.
@@ -84,18 +85,10 @@ pub enum SceneError {
         /// What failed.
         message: String,
     },
-    /// A scene on disk does not have the expected content hash.
-    #[error("scene {id:?} has content hash {found}, expected {expected}: {}", path.display())]
-    HashMismatch {
-        /// Scene id.
-        id: String,
-        /// Expected hash.
-        expected: String,
-        /// Hash found on disk.
-        found: String,
-        /// The scene directory.
-        path: PathBuf,
-    },
+    /// A file operation of `rpf_core::fsio` failed (I/O, or a file whose
+    /// content does not have the expected hash).
+    #[error(transparent)]
+    Fs(#[from] rpf_core::fsio::FsError),
 }
 
 impl SceneError {
@@ -105,23 +98,5 @@ impl SceneError {
     ) -> impl FnOnce(std::io::Error) -> Self {
         let path = path.into();
         move |source| SceneError::Io(rpf_core::fsio::IoError { op, path, source })
-    }
-}
-
-impl From<rpf_core::fsio::FsError> for SceneError {
-    fn from(e: rpf_core::fsio::FsError) -> Self {
-        match e {
-            rpf_core::fsio::FsError::Io(e) => SceneError::Io(e),
-            rpf_core::fsio::FsError::HashMismatch {
-                path,
-                expected,
-                found,
-            } => SceneError::HashMismatch {
-                id: String::new(),
-                expected: expected.to_hex(),
-                found: found.to_hex(),
-                path,
-            },
-        }
     }
 }
