@@ -4,7 +4,7 @@
 //! `cargo run -p rpf-scenes --release --example render_bench -- [SIZE] [SECONDS] [PNG_DIR]`
 //! (a negative SECONDS renders that many frames, untimed).
 
-use rpf_scenes::render::testscene::{free_poses, synthetic_house};
+use rpf_scenes::testing::{free_poses, synthetic_house};
 use rpf_scenes::{Camera, Renderer, bench_render};
 
 fn main() {

@@ -1,6 +1,14 @@
 //! Indoor scenes for rpf: the on-disk scene format (OBJ + MTL + textures + a
 //! sidecar), procedural houses, world variants, a CPU renderer and the
 //! navigation grid.
+//!
+//! # Cargo features
+//!
+//! - `testing` (off by default): the `testing` module: scenes assembled in
+//!   code for tests and benchmarks (a scene builder, procedural textures, a
+//!   synthetic house and random free poses). It is not part of the scene
+//!   pipeline; this crate's own tests and examples turn it on through a
+//!   dev-dependency on the crate itself.
 
 pub mod error;
 pub mod format;
@@ -8,6 +16,8 @@ pub mod house;
 pub mod mesh;
 pub mod nav;
 pub mod render;
+#[cfg(feature = "testing")]
+pub mod testing;
 
 pub use error::SceneError;
 pub use format::{SceneFiles, SceneMeta, Split, content_hash, load_scene};

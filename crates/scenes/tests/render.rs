@@ -3,8 +3,8 @@
 use rayon::prelude::*;
 use rpf_core::Pose;
 use rpf_scenes::format::SpawnRegion;
-use rpf_scenes::render::testscene::{SceneBuilder, free_poses, synthetic_house, texture_from_fn};
 use rpf_scenes::render::{apply_shade, shade_factor};
+use rpf_scenes::testing::{SceneBuilder, free_poses, synthetic_house, texture_from_fn};
 use rpf_scenes::{Camera, Frame, Renderer, Scene};
 
 fn spawn() -> SpawnRegion {

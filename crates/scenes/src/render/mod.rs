@@ -85,7 +85,6 @@
 mod bvh;
 mod raster;
 mod resolve;
-pub mod testscene;
 mod texture;
 mod vbuf;
 

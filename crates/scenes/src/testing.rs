@@ -1,7 +1,7 @@
-//! Scenes assembled in code, for tests and benchmarks: a [`SceneBuilder`]
-//! for boxes and quads, procedural textures, and [`synthetic_house`], a
-//! house of several rooms with textured walls and floors and furniture made
-//! of boxes.
+//! Scenes assembled in code, for tests and benchmarks (only with the
+//! `testing` feature): a [`SceneBuilder`] for boxes and quads, procedural
+//! textures, [`synthetic_house`], a house of several rooms with textured
+//! walls and floors and furniture made of boxes, and [`free_poses`].
 
 use rpf_core::{ContentHash, Pose, Stream};
 
