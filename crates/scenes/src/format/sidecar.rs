@@ -1,0 +1,238 @@
+//! The `scene.toml` sidecar: its types, parsing and checks.
+
+use std::collections::BTreeSet;
+
+use serde::{Deserialize, Serialize};
+
+use super::SceneFiles;
+use crate::error::SceneError;
+
+/// Name of the sidecar file in every scene directory.
+pub const SIDECAR: &str = "scene.toml";
+
+/// Current sidecar format version.
+pub const FORMAT_VERSION: u32 = 1;
+
+/// Dataset split of a scene.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Split {
+    /// Training houses.
+    Train,
+    /// Validation houses.
+    Val,
+    /// Held-out test houses.
+    Test,
+    /// Scenes outside the three splits (hand-made, imported).
+    Other,
+}
+
+impl Split {
+    /// Lowercase name.
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Split::Train => "train",
+            Split::Val => "val",
+            Split::Test => "test",
+            Split::Other => "other",
+        }
+    }
+}
+
+impl std::fmt::Display for Split {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+impl std::str::FromStr for Split {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "train" => Ok(Split::Train),
+            "val" => Ok(Split::Val),
+            "test" => Ok(Split::Test),
+            "other" => Ok(Split::Other),
+            _ => Err(format!(
+                "unknown split {s:?} (expected train, val, test or other)"
+            )),
+        }
+    }
+}
+
+/// Length unit of the OBJ coordinates.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+pub enum Units {
+    /// Metres.
+    #[default]
+    #[serde(rename = "m")]
+    Metres,
+    /// Centimetres.
+    #[serde(rename = "cm")]
+    Centimetres,
+    /// Millimetres.
+    #[serde(rename = "mm")]
+    Millimetres,
+    /// Inches.
+    #[serde(rename = "in")]
+    Inches,
+    /// Feet.
+    #[serde(rename = "ft")]
+    Feet,
+}
+
+impl Units {
+    /// Metres per unit.
+    pub fn to_metres(&self) -> f32 {
+        match self {
+            Units::Metres => 1.0,
+            Units::Centimetres => 0.01,
+            Units::Millimetres => 0.001,
+            Units::Inches => 0.0254,
+            Units::Feet => 0.3048,
+        }
+    }
+}
+
+/// Which OBJ axis points up.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum UpAxis {
+    /// OBJ z is up: coordinates are used as they are.
+    #[default]
+    Z,
+    /// OBJ y is up (the default of Blender's OBJ exporter, "forward -Z, up
+    /// Y"): OBJ (x, y, z) becomes world (x, -z, y).
+    Y,
+}
+
+/// Axis-aligned rectangle on the floor where robots may be placed (world
+/// coordinates, metres, after unit and axis conversion).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SpawnRegion {
+    /// Minimum (x, y).
+    pub min: [f64; 2],
+    /// Maximum (x, y).
+    pub max: [f64; 2],
+}
+
+/// Size class of a procedurally generated house.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum HouseSize {
+    /// 3-8 rooms of 11-22 m^2.
+    #[default]
+    Standard,
+    /// 8-12 rooms of 14-24 m^2 (long paths for the path-length sweep).
+    Large,
+}
+
+impl HouseSize {
+    /// Is this the default size?
+    pub fn is_standard(&self) -> bool {
+        *self == HouseSize::Standard
+    }
+}
+
+/// How a procedurally generated scene was made, so that a fresh clone can
+/// regenerate it from the seed and check it against a recorded hash.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct GeneratorInfo {
+    /// Generator name (`rpf-house`).
+    pub name: String,
+    /// Generator version; bumped whenever its output changes.
+    pub version: u32,
+    /// Seed of the house.
+    pub seed: u64,
+    /// Size class (omitted for standard houses).
+    #[serde(default, skip_serializing_if = "HouseSize::is_standard")]
+    pub size: HouseSize,
+}
+
+/// The `scene.toml` sidecar.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SceneMeta {
+    /// Sidecar format version ([`FORMAT_VERSION`]).
+    pub format: u32,
+    /// Scene id, unique within a dataset (e.g. `train-0003`).
+    pub id: String,
+    /// Dataset split.
+    pub split: Split,
+    /// Unit of the OBJ coordinates.
+    #[serde(default)]
+    pub units: Units,
+    /// Up axis of the OBJ coordinates.
+    #[serde(default)]
+    pub up: UpAxis,
+    /// OBJ file name, relative to the scene directory.
+    #[serde(default = "default_obj")]
+    pub obj: String,
+    /// Render both sides of every face (for scenes with open surfaces such
+    /// as single-sided walls); otherwise faces whose back is seen are culled.
+    #[serde(default)]
+    pub double_sided: bool,
+    /// Drop zero-area triangles instead of refusing the scene.
+    #[serde(default)]
+    pub skip_degenerate: bool,
+    /// Names of OBJ objects that are removable furniture (world changes).
+    #[serde(default)]
+    pub removable: Vec<String>,
+    /// Where robots may be placed.
+    pub spawn: SpawnRegion,
+    /// Set for procedurally generated scenes.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub generator: Option<GeneratorInfo>,
+}
+
+fn default_obj() -> String {
+    "scene.obj".to_string()
+}
+
+/// Read and check the sidecar of a scene.
+pub fn read_meta(src: &SceneFiles) -> Result<SceneMeta, SceneError> {
+    let path = src.path(SIDECAR);
+    let bytes = src.read(SIDECAR)?.ok_or_else(|| SceneError::MissingFile {
+        what: format!("scene sidecar ({SIDECAR})"),
+        path: path.clone(),
+    })?;
+    let text = String::from_utf8(bytes).map_err(|_| SceneError::Sidecar {
+        message: "not UTF-8 text".into(),
+        path: path.clone(),
+    })?;
+    let meta: SceneMeta = toml::from_str(&text).map_err(|e| SceneError::Sidecar {
+        message: e.message().to_string(),
+        path: path.clone(),
+    })?;
+    let bad = |message: String| SceneError::Sidecar {
+        message,
+        path: path.clone(),
+    };
+    if meta.format != FORMAT_VERSION {
+        return Err(bad(format!(
+            "format version {} is not supported (this build reads version {FORMAT_VERSION})",
+            meta.format
+        )));
+    }
+    if meta.id.is_empty() || meta.id.contains(['/', '\\']) {
+        return Err(bad(format!(
+            "id {:?} must be non-empty and contain no slashes",
+            meta.id
+        )));
+    }
+    let s = meta.spawn;
+    let finite = s.min.iter().chain(s.max.iter()).all(|v| v.is_finite());
+    if !finite || s.min[0] >= s.max[0] || s.min[1] >= s.max[1] {
+        return Err(bad(format!(
+            "spawn region min {:?} max {:?} must be finite with min < max",
+            s.min, s.max
+        )));
+    }
+    let mut seen = BTreeSet::new();
+    for name in &meta.removable {
+        if !seen.insert(name) {
+            return Err(bad(format!("removable object {name:?} is listed twice")));
+        }
+    }
+    Ok(meta)
+}
