@@ -13,8 +13,11 @@
 //! always gives the same bytes.
 
 mod build;
+mod decor;
 mod furniture;
 mod layout;
+mod palette;
+mod shell;
 mod textures;
 
 use std::collections::BTreeMap;
@@ -28,10 +31,10 @@ use crate::format::{
     self, GeneratorInfo, SceneFiles, SceneMeta, SpawnRegion, Split, Units, UpAxis,
 };
 use crate::nav::{NavConfig, NavGrid};
-use build::{Mtl, ObjBuilder};
-use furniture::{Palette, Placer};
-use layout::{DOOR_H, Layout, WALL_H, WALL_T};
-use textures::{Img, hsv};
+use build::ObjBuilder;
+use furniture::{Item, Palette, Placer};
+use layout::{Layout, WALL_T};
+use palette::{Textures, palette};
 
 /// Name recorded in the sidecar of generated houses.
 pub const GENERATOR_NAME: &str = "rpf-house";
@@ -153,113 +156,9 @@ fn check_house(files: &SceneFiles) -> Result<(), String> {
     Ok(())
 }
 
-fn png_name(kind: &str, i: usize) -> String {
-    format!("textures/{kind}_{i}.png")
-}
-
-struct Textures {
-    files: BTreeMap<String, Vec<u8>>,
-}
-
-impl Textures {
-    fn add(&mut self, b: &mut ObjBuilder, kind: &str, i: usize, img: &Img) -> usize {
-        let path = png_name(kind, i);
-        self.files.insert(path.clone(), img.png());
-        b.material(Mtl {
-            name: format!("{kind}_{i}"),
-            kd: [1.0, 1.0, 1.0],
-            map_kd: Some(path),
-        })
-    }
-}
-
-fn plain(b: &mut ObjBuilder, name: &str, kd: [f32; 3]) -> usize {
-    b.material(Mtl {
-        name: name.to_string(),
-        kd,
-        map_kd: None,
-    })
-}
-
-fn palette(b: &mut ObjBuilder, tex: &mut Textures, rng: &mut Stream) -> Palette {
-    let woods = (0..3)
-        .map(|i| {
-            let c = hsv(
-                rng.range(0.05, 0.11),
-                rng.range(0.35, 0.75),
-                rng.range(0.3, 0.85),
-            );
-            tex.add(b, "wood", i, &textures::surface(rng, "wood", c))
-        })
-        .collect();
-    let fabrics = (0..4)
-        .map(|i| {
-            let c = hsv(rng.uniform(), rng.range(0.25, 0.8), rng.range(0.35, 0.9));
-            tex.add(b, "fabric", i, &textures::surface(rng, "fabric", c))
-        })
-        .collect();
-    let rug = (0..2)
-        .map(|i| {
-            let c = hsv(rng.uniform(), rng.range(0.3, 0.8), rng.range(0.3, 0.8));
-            tex.add(b, "rug", i, &textures::surface(rng, "fabric", c))
-        })
-        .collect();
-    let plain_mats = (0..3)
-        .map(|i| {
-            let c = if i == 0 {
-                hsv(rng.uniform(), rng.range(0.0, 0.1), rng.range(0.8, 0.95))
-            } else {
-                hsv(rng.uniform(), rng.range(0.2, 0.7), rng.range(0.4, 0.9))
-            };
-            plain(b, &format!("plain_{i}"), c)
-        })
-        .collect();
-    let leaf = (0..2)
-        .map(|i| {
-            plain(
-                b,
-                &format!("leaf_{i}"),
-                hsv(
-                    rng.range(0.22, 0.38),
-                    rng.range(0.5, 0.85),
-                    rng.range(0.3, 0.6),
-                ),
-            )
-        })
-        .collect();
-    let pot = vec![
-        plain(b, "pot_0", [0.72, 0.38, 0.24]),
-        plain(b, "pot_1", hsv(rng.uniform(), 0.2, 0.85)),
-    ];
-    let book = (0..6)
-        .map(|i| {
-            plain(
-                b,
-                &format!("book_{i}"),
-                hsv(rng.uniform(), rng.range(0.4, 0.9), rng.range(0.3, 0.85)),
-            )
-        })
-        .collect();
-    Palette {
-        woods,
-        fabrics,
-        plain: plain_mats,
-        dark: plain(b, "dark", [0.12, 0.11, 0.1]),
-        metal: plain(b, "metal", [0.62, 0.63, 0.66]),
-        screen: plain(b, "screen", [0.05, 0.05, 0.08]),
-        leaf,
-        pot,
-        book,
-        paper: plain(b, "paper", [0.93, 0.91, 0.86]),
-        rug,
-        counter_top: plain(
-            b,
-            "counter_top",
-            hsv(rng.uniform(), 0.05, rng.range(0.3, 0.8)),
-        ),
-    }
-}
-
+/// The files of a house: its shell (floors, walls, ceilings, door frames),
+/// furniture, pictures and windows, textures and sidecar, drawn from `rng`
+/// in that order.
 fn assemble(
     id: &str,
     split: Split,
@@ -269,198 +168,26 @@ fn assemble(
     rng: &mut Stream,
 ) -> SceneFiles {
     let mut b = ObjBuilder::default();
-    let mut tex = Textures {
-        files: BTreeMap::new(),
-    };
+    let mut tex = Textures::default();
     let pal = palette(&mut b, &mut tex, rng);
-    let floor_rep = 1.5f32;
-    let wall_rep = 1.2f32;
+    let surfaces = shell::room_surfaces(&mut b, &mut tex, layout, rng);
+    shell::rooms(&mut b, layout, &surfaces);
+    shell::door_frames(&mut b, layout, &surfaces);
+    let (items, removable) = furnish(&mut b, &pal, layout, rng);
+    decor::pictures_and_windows(&mut b, &mut tex, &pal, layout, &items, rng);
+    let meta = sidecar(id, split, seed, size, layout, removable);
+    scene_files(id, &meta, &b, tex)
+}
 
-    // Per-room surfaces.
-    let mut floor_mat = Vec::new();
-    let mut wall_mat = Vec::new();
-    let mut ceiling_mat = Vec::new();
-    for i in 0..layout.rooms.len() {
-        let hue = rng.uniform();
-        let fk = textures::FLOOR_KINDS[rng.index(textures::FLOOR_KINDS.len())];
-        let (fbase, faccent) = match fk {
-            "planks" | "parquet" => (
-                hsv(
-                    rng.range(0.04, 0.11),
-                    rng.range(0.35, 0.7),
-                    rng.range(0.35, 0.8),
-                ),
-                hsv(
-                    rng.range(0.04, 0.11),
-                    rng.range(0.35, 0.7),
-                    rng.range(0.3, 0.7),
-                ),
-            ),
-            "carpet" => (
-                hsv(rng.uniform(), rng.range(0.2, 0.6), rng.range(0.35, 0.8)),
-                hsv(rng.uniform(), rng.range(0.2, 0.6), rng.range(0.35, 0.8)),
-            ),
-            _ => (
-                hsv(rng.uniform(), rng.range(0.0, 0.25), rng.range(0.55, 0.95)),
-                hsv(rng.uniform(), rng.range(0.1, 0.5), rng.range(0.3, 0.7)),
-            ),
-        };
-        floor_mat.push(tex.add(
-            &mut b,
-            "floor",
-            i,
-            &textures::floor(rng, fk, fbase, faccent),
-        ));
-        let wk = textures::WALL_KINDS[rng.index(textures::WALL_KINDS.len())];
-        let wbase = hsv(hue, rng.range(0.05, 0.45), rng.range(0.65, 0.95));
-        let waccent = hsv(
-            hue + rng.range(-0.15, 0.15) + if rng.bernoulli(0.4) { 0.5 } else { 0.0 },
-            rng.range(0.2, 0.6),
-            rng.range(0.35, 0.8),
-        );
-        wall_mat.push(tex.add(&mut b, "wall", i, &textures::wall(rng, wk, wbase, waccent)));
-        ceiling_mat.push(plain(
-            &mut b,
-            &format!("ceiling_{i}"),
-            hsv(hue, rng.range(0.0, 0.08), rng.range(0.85, 0.97)),
-        ));
-    }
-
-    for (i, room) in layout.rooms.iter().enumerate() {
-        let [x0, y0, x1, y1] = room.inner();
-        b.object(&format!("room{i}_floor"));
-        b.quad(
-            floor_mat[i],
-            [x0, y0, 0.0],
-            [x1 - x0, 0.0, 0.0],
-            [0.0, y1 - y0, 0.0],
-            [x0 / floor_rep, y0 / floor_rep],
-            [floor_rep; 2],
-        );
-        b.object(&format!("room{i}_ceiling"));
-        b.quad(
-            ceiling_mat[i],
-            [x0, y0, WALL_H],
-            [0.0, y1 - y0, 0.0],
-            [x1 - x0, 0.0, 0.0],
-            [0.0, 0.0],
-            [1.0, 1.0],
-        );
-        b.object(&format!("room{i}_walls"));
-        for side in layout.sides(i) {
-            let mut s = 0.0f32;
-            let mut spans = Vec::new();
-            for &(a, c) in &side.openings {
-                if a > s + 1e-3 {
-                    spans.push((s, a));
-                }
-                s = s.max(c);
-            }
-            if side.len > s + 1e-3 {
-                spans.push((s, side.len));
-            }
-            for (s0, s1) in spans {
-                let p = side.at(s0);
-                b.quad(
-                    wall_mat[i],
-                    [p[0], p[1], 0.0],
-                    [side.e[0] * (s1 - s0), side.e[1] * (s1 - s0), 0.0],
-                    [0.0, 0.0, WALL_H],
-                    [s0 / wall_rep, 0.0],
-                    [wall_rep, WALL_H],
-                );
-            }
-            for &(a, c) in &side.openings {
-                let p = side.at(a);
-                b.quad(
-                    wall_mat[i],
-                    [p[0], p[1], DOOR_H],
-                    [side.e[0] * (c - a), side.e[1] * (c - a), 0.0],
-                    [0.0, 0.0, WALL_H - DOOR_H],
-                    [a / wall_rep, DOOR_H / WALL_H],
-                    [wall_rep, WALL_H],
-                );
-            }
-        }
-    }
-
-    // Door frames: jambs, soffit and the floor of the opening.
-    for (k, d) in layout.doors.iter().enumerate() {
-        b.object(&format!("door_{k}"));
-        let (wm, fm) = (wall_mat[d.a], floor_mat[d.a]);
-        let h = WALL_T / 2.0;
-        let (l, d0, d1) = (d.line, d.d0, d.d1);
-        let sc = [wall_rep, WALL_H];
-        if d.vertical {
-            b.quad(
-                wm,
-                [l + h, d0, 0.0],
-                [-WALL_T, 0.0, 0.0],
-                [0.0, 0.0, DOOR_H],
-                [0.0, 0.0],
-                sc,
-            );
-            b.quad(
-                wm,
-                [l - h, d1, 0.0],
-                [WALL_T, 0.0, 0.0],
-                [0.0, 0.0, DOOR_H],
-                [0.0, 0.0],
-                sc,
-            );
-            b.quad(
-                wm,
-                [l - h, d0, DOOR_H],
-                [0.0, d1 - d0, 0.0],
-                [WALL_T, 0.0, 0.0],
-                [0.0, 0.0],
-                sc,
-            );
-            b.quad(
-                fm,
-                [l - h, d0, 0.0],
-                [WALL_T, 0.0, 0.0],
-                [0.0, d1 - d0, 0.0],
-                [(l - h) / floor_rep, d0 / floor_rep],
-                [floor_rep; 2],
-            );
-        } else {
-            b.quad(
-                wm,
-                [d0, l - h, 0.0],
-                [0.0, WALL_T, 0.0],
-                [0.0, 0.0, DOOR_H],
-                [0.0, 0.0],
-                sc,
-            );
-            b.quad(
-                wm,
-                [d1, l + h, 0.0],
-                [0.0, -WALL_T, 0.0],
-                [0.0, 0.0, DOOR_H],
-                [0.0, 0.0],
-                sc,
-            );
-            b.quad(
-                wm,
-                [d0, l - h, DOOR_H],
-                [0.0, WALL_T, 0.0],
-                [d1 - d0, 0.0, 0.0],
-                [0.0, 0.0],
-                sc,
-            );
-            b.quad(
-                fm,
-                [d0, l - h, 0.0],
-                [d1 - d0, 0.0, 0.0],
-                [0.0, WALL_T, 0.0],
-                [d0 / floor_rep, (l - h) / floor_rep],
-                [floor_rep; 2],
-            );
-        }
-    }
-
-    // Furniture.
+/// Place and build the furniture, one object per item (`<kind>_<nn>`),
+/// from a stream of its own; returns the items and the names of the
+/// removable ones.
+fn furnish(
+    b: &mut ObjBuilder,
+    pal: &Palette,
+    layout: &Layout,
+    rng: &mut Stream,
+) -> (Vec<Item>, Vec<String>) {
     let mut placer = Placer::new(layout);
     let mut frng = rng.child("furniture", &[]);
     placer.furnish(&mut frng);
@@ -471,106 +198,26 @@ fn assemble(
         let name = format!("{}_{:02}", it.kind.name(), *n);
         *n += 1;
         b.object(&name);
-        furniture::build_item(&mut b, &pal, &mut frng, it);
+        furniture::build_item(b, pal, &mut frng, it);
         if it.kind.removable() {
             removable.push(name);
         }
     }
+    (placer.items, removable)
+}
 
-    // Pictures and windows on free stretches of wall.
-    let mut pictures = 0usize;
-    let mut windows = 0usize;
-    for i in 0..layout.rooms.len() {
-        let sides = layout.sides(i);
-        let want = 1 + rng.index(3);
-        let mut placed = 0;
-        for _ in 0..12 {
-            if placed >= want {
-                break;
-            }
-            let side = &sides[rng.index(sides.len())];
-            let window = side.exterior && rng.bernoulli(0.4);
-            let (w, h, z0) = if window {
-                (
-                    rng.range(0.7, 1.3) as f32,
-                    rng.range(0.9, 1.2) as f32,
-                    0.95f32,
-                )
-            } else {
-                (
-                    rng.range(0.35, 0.9) as f32,
-                    rng.range(0.3, 0.7) as f32,
-                    rng.range(1.25, 1.55) as f32,
-                )
-            };
-            if side.len < w + 0.4 {
-                continue;
-            }
-            let s = 0.2 + w / 2.0 + rng.uniform() as f32 * (side.len - w - 0.4);
-            if side
-                .openings
-                .iter()
-                .any(|&(a, c)| s + w / 2.0 > a - 0.15 && s - w / 2.0 < c + 0.15)
-            {
-                continue;
-            }
-            let n = side.normal();
-            let near_furniture = placer.items.iter().any(|it| {
-                (0..=8).any(|k| {
-                    let t = s - w / 2.0 + w * k as f32 / 8.0;
-                    let p = side.at(t);
-                    it.kind != furniture::Kind::Rug
-                        && it.at.contains(p[0] + n[0] * 0.1, p[1] + n[1] * 0.1, 0.25)
-                })
-            });
-            if near_furniture {
-                continue;
-            }
-            let p = side.at(s - w / 2.0);
-            let off = 0.012;
-            let o = [p[0] + n[0] * off, p[1] + n[1] * off, z0];
-            let eu = [side.e[0] * w, side.e[1] * w, 0.0];
-            if window {
-                b.object(&format!("window_{windows:02}"));
-                let m = tex.add(&mut b, "window", windows, &textures::window(rng));
-                b.quad(m, o, eu, [0.0, 0.0, h], [0.0, 0.0], [w, h]);
-                windows += 1;
-            } else {
-                b.object(&format!("picture_{pictures:02}"));
-                let m = tex.add(&mut b, "picture", pictures, &textures::picture(rng));
-                b.quad(m, o, eu, [0.0, 0.0, h], [0.0, 0.0], [w, h]);
-                // Frame edges give the picture some depth.
-                let back = [p[0], p[1], z0];
-                let e3 = [side.e[0], side.e[1], 0.0];
-                let nn = [n[0] * off, n[1] * off, 0.0];
-                b.quad(
-                    pal.dark,
-                    [back[0], back[1], z0 + h],
-                    eu,
-                    nn,
-                    [0.0, 0.0],
-                    [1.0, 1.0],
-                );
-                let q = side.at(s + w / 2.0);
-                b.quad(
-                    pal.dark,
-                    [q[0], q[1], z0],
-                    nn,
-                    [0.0, 0.0, h],
-                    [0.0, 0.0],
-                    [1.0, 1.0],
-                );
-                let _ = e3;
-                pictures += 1;
-            }
-            placed += 1;
-        }
-    }
-
-    let (obj, mtl) = b.write("scene.mtl");
+/// The sidecar of a generated house.
+fn sidecar(
+    id: &str,
+    split: Split,
+    seed: u64,
+    size: HouseSize,
+    layout: &Layout,
+    mut removable: Vec<String>,
+) -> SceneMeta {
     removable.sort();
     let h = f64::from(WALL_T) / 2.0;
-    let meta = SceneMeta {
+    SceneMeta {
         format: format::FORMAT_VERSION,
         id: id.to_string(),
         split,
@@ -590,11 +237,16 @@ fn assemble(
             seed,
             size,
         }),
-    };
+    }
+}
+
+/// The textures, OBJ, MTL and sidecar files of a house.
+fn scene_files(id: &str, meta: &SceneMeta, b: &ObjBuilder, tex: Textures) -> SceneFiles {
+    let (obj, mtl) = b.write("scene.mtl");
     let mut files = tex.files;
     files.insert("scene.obj".into(), obj.into_bytes());
     files.insert("scene.mtl".into(), mtl.into_bytes());
-    let toml_text = toml::to_string(&meta).expect("the sidecar always serialises");
+    let toml_text = toml::to_string(meta).expect("the sidecar always serialises");
     files.insert(format::SIDECAR.into(), toml_text.into_bytes());
     SceneFiles {
         files,
