@@ -96,62 +96,8 @@ impl Layout {
     /// Random layout with `n_rooms` rooms (fewer if the rectangle cannot be
     /// split further), or None if the doors cannot connect every room.
     pub fn random(rng: &mut Stream, n_rooms: usize, room_area: (f64, f64)) -> Option<Layout> {
-        let area: f64 = (0..n_rooms)
-            .map(|_| rng.range(room_area.0, room_area.1))
-            .sum();
-        let aspect = rng.range(1.0, 1.7);
-        let mut width = (area * aspect).sqrt();
-        let mut depth = area / width;
-        if rng.bernoulli(0.5) {
-            std::mem::swap(&mut width, &mut depth);
-        }
-        let snap = |v: f64| (v * 20.0).round() / 20.0;
-        let (width, depth) = (
-            snap(width.max(MIN_SIDE * 1.2)),
-            snap(depth.max(MIN_SIDE * 1.2)),
-        );
-        let mut rects: Vec<[f64; 4]> = vec![[0.0, 0.0, width, depth]];
-        while rects.len() < n_rooms {
-            // Split the largest splittable room along its longer side.
-            let mut order: Vec<usize> = (0..rects.len()).collect();
-            order.sort_by(|&a, &b| {
-                let aa = (rects[a][2] - rects[a][0]) * (rects[a][3] - rects[a][1]);
-                let bb = (rects[b][2] - rects[b][0]) * (rects[b][3] - rects[b][1]);
-                bb.total_cmp(&aa).then(a.cmp(&b))
-            });
-            let mut split = false;
-            for &i in &order {
-                let [x0, y0, x1, y1] = rects[i];
-                let (w, h) = (x1 - x0, y1 - y0);
-                let along_x = if (w - h).abs() < 0.5 {
-                    rng.bernoulli(0.5)
-                } else {
-                    w > h
-                };
-                let span = if along_x { w } else { h };
-                if span < 2.0 * MIN_SIDE {
-                    continue;
-                }
-                let lo = (0.35 * span).max(MIN_SIDE);
-                let hi = (0.65 * span).min(span - MIN_SIDE);
-                if lo > hi {
-                    continue;
-                }
-                let cut = snap(rng.range(lo, hi));
-                if along_x {
-                    rects[i] = [x0, y0, x0 + cut, y1];
-                    rects.push([x0 + cut, y0, x1, y1]);
-                } else {
-                    rects[i] = [x0, y0, x1, y0 + cut];
-                    rects.push([x0, y0 + cut, x1, y1]);
-                }
-                split = true;
-                break;
-            }
-            if !split {
-                break;
-            }
-        }
+        let (width, depth) = outline(rng, n_rooms, room_area);
+        let rects = split_rects(rng, width, depth, n_rooms);
         let mut rooms: Vec<Room> = rects
             .iter()
             .map(|r| Room {
@@ -163,68 +109,9 @@ impl Layout {
             })
             .collect();
         assign_kinds(rng, &mut rooms);
-
-        // Adjacent pairs with enough shared wall for a door.
-        let mut edges: Vec<(usize, usize, bool, f32, f32, f32)> = Vec::new();
-        for i in 0..rooms.len() {
-            for j in i + 1..rooms.len() {
-                let (a, b) = (&rooms[i], &rooms[j]);
-                let eq = |u: f32, v: f32| (u - v).abs() < 1e-4;
-                if eq(a.x1, b.x0) || eq(b.x1, a.x0) {
-                    let line = if eq(a.x1, b.x0) { a.x1 } else { a.x0 };
-                    let (lo, hi) = (a.y0.max(b.y0), a.y1.min(b.y1));
-                    if hi - lo >= 1.8 {
-                        edges.push((i, j, true, line, lo, hi));
-                    }
-                } else if eq(a.y1, b.y0) || eq(b.y1, a.y0) {
-                    let line = if eq(a.y1, b.y0) { a.y1 } else { a.y0 };
-                    let (lo, hi) = (a.x0.max(b.x0), a.x1.min(b.x1));
-                    if hi - lo >= 1.8 {
-                        edges.push((i, j, false, line, lo, hi));
-                    }
-                }
-            }
-        }
-        rng.shuffle(&mut edges);
-        let mut parent: Vec<usize> = (0..rooms.len()).collect();
-        fn find(p: &mut [usize], x: usize) -> usize {
-            let mut r = x;
-            while p[r] != r {
-                r = p[r];
-            }
-            p[x] = r;
-            r
-        }
-        let mut doors = Vec::new();
-        for &(i, j, vertical, line, lo, hi) in &edges {
-            let (ri, rj) = (find(&mut parent, i), find(&mut parent, j));
-            let tree = ri != rj;
-            if tree || rng.bernoulli(0.3) {
-                if tree {
-                    parent[ri] = rj;
-                }
-                let width = rng.range(1.0, 1.35) as f32;
-                let margin = WALL_T / 2.0 + 0.2;
-                let (a, b) = (lo + margin, hi - margin - width);
-                let d0 = if b > a {
-                    a + (b - a) * rng.uniform() as f32
-                } else {
-                    a
-                };
-                doors.push(Door {
-                    a: i,
-                    b: j,
-                    vertical,
-                    line,
-                    d0,
-                    d1: d0 + width,
-                });
-            }
-        }
-        let root = find(&mut parent, 0);
-        if (0..rooms.len()).any(|i| find(&mut parent, i) != root) {
-            return None;
-        }
+        let mut walls = shared_walls(&rooms);
+        rng.shuffle(&mut walls);
+        let doors = place_doors(rng, rooms.len(), &walls)?;
         Some(Layout {
             width: width as f32,
             depth: depth as f32,
@@ -281,6 +168,173 @@ impl Layout {
             })
             .collect()
     }
+}
+
+/// Snap a length to 5 cm.
+fn snap(v: f64) -> f64 {
+    (v * 20.0).round() / 20.0
+}
+
+/// Width and depth of the house: the sum of `n_rooms` random room areas
+/// as a rectangle of random aspect ratio.
+fn outline(rng: &mut Stream, n_rooms: usize, room_area: (f64, f64)) -> (f64, f64) {
+    let area: f64 = (0..n_rooms)
+        .map(|_| rng.range(room_area.0, room_area.1))
+        .sum();
+    let aspect = rng.range(1.0, 1.7);
+    let mut width = (area * aspect).sqrt();
+    let mut depth = area / width;
+    if rng.bernoulli(0.5) {
+        std::mem::swap(&mut width, &mut depth);
+    }
+    (
+        snap(width.max(MIN_SIDE * 1.2)),
+        snap(depth.max(MIN_SIDE * 1.2)),
+    )
+}
+
+/// Split the house rectangle into up to `n_rooms` rectangles [x0, y0, x1,
+/// y1], one cut at a time.
+fn split_rects(rng: &mut Stream, width: f64, depth: f64, n_rooms: usize) -> Vec<[f64; 4]> {
+    let mut rects: Vec<[f64; 4]> = vec![[0.0, 0.0, width, depth]];
+    while rects.len() < n_rooms {
+        if !split_largest(rng, &mut rects) {
+            break;
+        }
+    }
+    rects
+}
+
+/// Split the largest splittable rectangle along its longer side; false if
+/// none can be split.
+fn split_largest(rng: &mut Stream, rects: &mut Vec<[f64; 4]>) -> bool {
+    let mut order: Vec<usize> = (0..rects.len()).collect();
+    order.sort_by(|&a, &b| {
+        let aa = (rects[a][2] - rects[a][0]) * (rects[a][3] - rects[a][1]);
+        let bb = (rects[b][2] - rects[b][0]) * (rects[b][3] - rects[b][1]);
+        bb.total_cmp(&aa).then(a.cmp(&b))
+    });
+    for &i in &order {
+        let [x0, y0, x1, y1] = rects[i];
+        let (w, h) = (x1 - x0, y1 - y0);
+        let along_x = if (w - h).abs() < 0.5 {
+            rng.bernoulli(0.5)
+        } else {
+            w > h
+        };
+        let span = if along_x { w } else { h };
+        if span < 2.0 * MIN_SIDE {
+            continue;
+        }
+        let lo = (0.35 * span).max(MIN_SIDE);
+        let hi = (0.65 * span).min(span - MIN_SIDE);
+        if lo > hi {
+            continue;
+        }
+        let cut = snap(rng.range(lo, hi));
+        if along_x {
+            rects[i] = [x0, y0, x0 + cut, y1];
+            rects.push([x0 + cut, y0, x1, y1]);
+        } else {
+            rects[i] = [x0, y0, x1, y0 + cut];
+            rects.push([x0, y0 + cut, x1, y1]);
+        }
+        return true;
+    }
+    false
+}
+
+/// A wall shared by two rooms, long enough for a door.
+#[derive(Clone, Copy, Debug)]
+struct SharedWall {
+    a: usize,
+    b: usize,
+    /// The wall runs along y (at x = `line`).
+    vertical: bool,
+    line: f32,
+    /// The shared stretch along the wall.
+    lo: f32,
+    hi: f32,
+}
+
+/// Adjacent pairs of rooms with enough shared wall for a door.
+fn shared_walls(rooms: &[Room]) -> Vec<SharedWall> {
+    let mut walls = Vec::new();
+    for i in 0..rooms.len() {
+        for j in i + 1..rooms.len() {
+            let (a, b) = (&rooms[i], &rooms[j]);
+            let eq = |u: f32, v: f32| (u - v).abs() < 1e-4;
+            let wall = |vertical: bool, line: f32, lo: f32, hi: f32| SharedWall {
+                a: i,
+                b: j,
+                vertical,
+                line,
+                lo,
+                hi,
+            };
+            if eq(a.x1, b.x0) || eq(b.x1, a.x0) {
+                let line = if eq(a.x1, b.x0) { a.x1 } else { a.x0 };
+                let (lo, hi) = (a.y0.max(b.y0), a.y1.min(b.y1));
+                if hi - lo >= 1.8 {
+                    walls.push(wall(true, line, lo, hi));
+                }
+            } else if eq(a.y1, b.y0) || eq(b.y1, a.y0) {
+                let line = if eq(a.y1, b.y0) { a.y1 } else { a.y0 };
+                let (lo, hi) = (a.x0.max(b.x0), a.x1.min(b.x1));
+                if hi - lo >= 1.8 {
+                    walls.push(wall(false, line, lo, hi));
+                }
+            }
+        }
+    }
+    walls
+}
+
+/// Doors in the shared walls, in their (shuffled) order: every wall that
+/// joins two not yet connected groups of rooms gets one (a random spanning
+/// tree), the others with probability 0.3. None if the rooms do not end up
+/// connected.
+fn place_doors(rng: &mut Stream, n_rooms: usize, walls: &[SharedWall]) -> Option<Vec<Door>> {
+    let mut parent: Vec<usize> = (0..n_rooms).collect();
+    fn find(p: &mut [usize], x: usize) -> usize {
+        let mut r = x;
+        while p[r] != r {
+            r = p[r];
+        }
+        p[x] = r;
+        r
+    }
+    let mut doors = Vec::new();
+    for w in walls {
+        let (ri, rj) = (find(&mut parent, w.a), find(&mut parent, w.b));
+        let tree = ri != rj;
+        if tree || rng.bernoulli(0.3) {
+            if tree {
+                parent[ri] = rj;
+            }
+            let width = rng.range(1.0, 1.35) as f32;
+            let margin = WALL_T / 2.0 + 0.2;
+            let (a, b) = (w.lo + margin, w.hi - margin - width);
+            let d0 = if b > a {
+                a + (b - a) * rng.uniform() as f32
+            } else {
+                a
+            };
+            doors.push(Door {
+                a: w.a,
+                b: w.b,
+                vertical: w.vertical,
+                line: w.line,
+                d0,
+                d1: d0 + width,
+            });
+        }
+    }
+    let root = find(&mut parent, 0);
+    if (0..n_rooms).any(|i| find(&mut parent, i) != root) {
+        return None;
+    }
+    Some(doors)
 }
 
 fn assign_kinds(rng: &mut Stream, rooms: &mut [Room]) {
