@@ -141,7 +141,9 @@ paper-train: paper-data
 paper: paper-train
 	$(MAKE) eval report RUNS=runs/paper
 
-test:
+# The README's test command (what CI runs): formatting, clippy with
+# warnings as errors, then every test.
+test: lint
 	$(CARGO) test --workspace --release --locked
 
 lint:

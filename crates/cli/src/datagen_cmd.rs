@@ -1,4 +1,4 @@
-//! `rpf datagen ...` and `rpf bench datagen`.
+//! `rpf datagen ...`.
 
 use std::ops::Range;
 use std::path::PathBuf;
@@ -10,8 +10,9 @@ use rpf_datagen::manifest::{DatasetManifest, ShardStatus};
 use rpf_datagen::policy::Behaviour;
 use rpf_datagen::run::{self, RunOptions};
 
-use crate::dagger::CheckpointPolicy;
-use crate::scenes_cmd::progress_bar;
+use rpf_eval::RpfPolicy;
+
+use crate::progress::progress_bar;
 
 /// Make, check and assemble training datasets.
 #[derive(Debug, Args)]
@@ -51,7 +52,7 @@ struct PolicyArgs {
 }
 
 impl PolicyArgs {
-    fn load(&self, cfg: &mut DatagenConfig) -> Result<Option<CheckpointPolicy>> {
+    fn load(&self, cfg: &mut DatagenConfig) -> Result<Option<RpfPolicy>> {
         if let Some(n) = &self.name {
             cfg.name = n.clone();
         }
@@ -61,25 +62,17 @@ impl PolicyArgs {
         let Some(dir) = &self.policy_checkpoint else {
             return Ok(None);
         };
-        let p = CheckpointPolicy::load(dir)?;
-        p.check_resolution(cfg.camera.width, cfg.camera.height)?;
+        let p = RpfPolicy::load(dir)?;
+        p.image_size()
+            .expect("the policy checkpoint", cfg.camera.size())
+            .with_context(|| format!("{} with datagen camera", dir.display()))?;
         Ok(Some(p))
     }
 }
 
-fn behaviour<'a>(
-    cfg: &DatagenConfig,
-    policy: Option<&'a CheckpointPolicy>,
-    beta: f64,
-) -> Behaviour<'a> {
-    match policy {
-        None => expert(cfg),
-        Some(p) => Behaviour {
-            learned: Some(p),
-            beta,
-            random_action_rate: cfg.behaviour.random_action_rate,
-        },
-    }
+fn behaviour<'a>(cfg: &DatagenConfig, policy: Option<&'a RpfPolicy>, beta: f64) -> Behaviour<'a> {
+    let learned = policy.map(|p| p as &dyn rpf_sim::policy::Policy);
+    Behaviour::mixed(learned, beta, cfg.behaviour.random_action_rate)
 }
 
 #[derive(Debug, Args)]
@@ -136,14 +129,6 @@ fn parse_range(s: &str) -> Result<Range<u32>, String> {
 
 fn read_config(path: &std::path::Path) -> Result<DatagenConfig> {
     DatagenConfig::read(path).with_context(|| format!("reading datagen config {}", path.display()))
-}
-
-fn expert(cfg: &DatagenConfig) -> Behaviour<'static> {
-    Behaviour {
-        learned: None,
-        beta: 1.0,
-        random_action_rate: cfg.behaviour.random_action_rate,
-    }
 }
 
 #[allow(clippy::print_stdout)]
@@ -252,51 +237,5 @@ pub fn run(args: DatagenArgs) -> Result<()> {
             }
         }
     }
-    Ok(())
-}
-
-/// `rpf bench datagen`.
-#[derive(Debug, Args)]
-pub struct BenchDatagenArgs {
-    /// Datagen config to measure.
-    #[arg(long, default_value = "configs/datagen/default.toml")]
-    config: PathBuf,
-    /// Houses to use (from the config's split).
-    #[arg(long, default_value_t = 2)]
-    houses: u32,
-    /// Shards per house.
-    #[arg(long, default_value_t = 2)]
-    shards: u32,
-}
-
-#[allow(clippy::print_stdout)]
-pub fn bench(args: BenchDatagenArgs) -> Result<()> {
-    let mut cfg = read_config(&args.config)?;
-    cfg.houses = args.houses;
-    cfg.shards_per_house = args.shards;
-    let tmp = std::env::temp_dir().join(format!("rpf-bench-datagen-{}", std::process::id()));
-    cfg.scenes = tmp.join("scenes");
-    let opts = RunOptions {
-        datasets: tmp.join("datasets"),
-        manifests: tmp.join("manifests"),
-        ..RunOptions::default()
-    };
-    // Houses are generated first so that only episode making is timed.
-    run::plan(&cfg, &expert(&cfg))?;
-    let report = run::run(&cfg, &expert(&cfg), &opts, &|_| {})?;
-    let _ = std::fs::remove_dir_all(&tmp);
-    let eps = report.episodes as f64 / report.seconds;
-    println!("datagen: {eps:.1} episodes/s");
-    println!(
-        "  {:.1} MB/s written, {:.0} bytes per episode ({} episodes, {}x{}, J = {}, T = {}, {} threads)",
-        report.bytes as f64 / 1e6 / report.seconds,
-        report.bytes as f64 / report.episodes.max(1) as f64,
-        report.episodes,
-        cfg.camera.width,
-        cfg.camera.height,
-        cfg.episodes.j,
-        cfg.steps(),
-        rayon::current_num_threads()
-    );
     Ok(())
 }

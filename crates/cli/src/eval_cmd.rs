@@ -2,14 +2,17 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
+use rpf_eval::freeze::{self, SuiteChoice};
 use rpf_eval::manifest::EvalManifest;
-use rpf_eval::{EvalPolicy, freeze, policies, run, scenes};
+use rpf_eval::policies::{self, PolicyName};
+use rpf_eval::{report, resolve, run};
 use rpf_scenes::Camera;
 use rpf_sim::metrics::BootstrapConfig;
+use rpf_sim::policy::Policy;
 
-use crate::scenes_cmd::progress_bar;
+use crate::progress::progress_bar;
 
 /// Freeze, replay and report evaluations.
 #[derive(Debug, Args)]
@@ -22,10 +25,9 @@ pub struct EvalArgs {
 enum EvalCommand {
     /// Sample a suite's episodes on test houses and write its manifest.
     Freeze {
-        /// Suite name (tiny, base-follow, base-home, noise-follow, noise-home,
-        /// obstacle-follow, length-follow, world-change), or `all`.
-        #[arg(long)]
-        suite: String,
+        /// Suite to freeze, or `all`.
+        #[arg(long, value_enum)]
+        suite: SuiteChoice,
         /// Directory of eval manifests.
         #[arg(long, default_value = "manifests/eval")]
         out: PathBuf,
@@ -41,9 +43,10 @@ enum EvalCommand {
         /// Eval manifest.
         #[arg(long)]
         manifest: PathBuf,
-        /// Policy: expert, open-loop, servoing, reconstruct, rpf (any variant; needs --checkpoint).
-        #[arg(long)]
-        policy: String,
+        /// Policy (rpf and rpf-<variant> need --checkpoint; rpf-<variant>
+        /// checks the model's variant).
+        #[arg(long, value_enum)]
+        policy: PolicyName,
         /// Saved model directory for learned policies.
         #[arg(long)]
         checkpoint: Option<PathBuf>,
@@ -78,8 +81,13 @@ enum EvalCommand {
         #[arg(long)]
         episode: usize,
         /// Comma-separated policies.
-        #[arg(long, default_value = "open-loop,expert")]
-        policies: String,
+        #[arg(
+            long,
+            value_enum,
+            value_delimiter = ',',
+            default_value = "open-loop,expert"
+        )]
+        policies: Vec<PolicyName>,
         /// Saved model directory for a learned policy in --policies.
         #[arg(long)]
         checkpoint: Option<PathBuf>,
@@ -95,54 +103,26 @@ enum EvalCommand {
     },
 }
 
-fn make_policy_with(name: &str, checkpoint: Option<&Path>) -> Result<Box<dyn EvalPolicy>> {
-    if name == "rpf" || name.starts_with("rpf-") {
-        let Some(dir) = checkpoint else {
-            bail!("policy {name} needs --checkpoint DIR (a saved model directory)");
-        };
-        let p = rpf_eval::RpfPolicy::load(dir)
-            .with_context(|| format!("loading model {}", dir.display()))?;
-        if name != "rpf" && p.name() != name {
-            bail!("{} holds a {} model, not {name}", dir.display(), p.name());
-        }
-        return Ok(Box::new(p));
-    }
-    make_policy(name)
-}
-
-fn make_policy(name: &str) -> Result<Box<dyn EvalPolicy>> {
-    Ok(match name {
-        "expert" => Box::new(policies::ExpertEval),
-        "open-loop" => Box::new(policies::OpenLoop),
-        "servoing" => Box::new(rpf_eval::baselines::ServoingPolicy::default()),
-        "reconstruct" => Box::new(rpf_eval::baselines::ReconstructPolicy::default()),
-        other => {
-            bail!("unknown policy {other:?} (expected expert, open-loop, servoing or reconstruct)")
-        }
-    })
-}
-
 #[allow(clippy::print_stdout)]
-fn freeze_one(name: &str, out: &Path, scenes_root: &Path, resolution: u32) -> Result<()> {
-    let Some(spec) = freeze::suite(name) else {
-        let names: Vec<_> = freeze::suites().iter().map(|s| s.name).collect();
-        bail!(
-            "unknown suite {name:?} (expected one of {}, or all)",
-            names.join(", ")
-        );
-    };
+fn freeze_one(
+    spec: &freeze::SuiteSpec,
+    out: &Path,
+    scenes_root: &Path,
+    resolution: u32,
+) -> Result<()> {
     let camera = Camera {
         width: resolution,
         height: resolution,
         ..Camera::default()
     };
-    let m = freeze::freeze(&spec, scenes_root, &camera)
-        .with_context(|| format!("freezing suite {name}"))?;
-    let path = out.join(format!("{name}.json"));
+    let m = freeze::freeze(spec, scenes_root, &camera)
+        .with_context(|| format!("freezing suite {}", spec.name))?;
+    let path = out.join(format!("{}.json", spec.name));
     m.write(&path)
         .with_context(|| format!("writing {}", path.display()))?;
     println!(
-        "{name}: {} episodes in {} settings on {} scenes -> {}",
+        "{}: {} episodes in {} settings on {} scenes -> {}",
+        spec.name,
         m.episodes.len(),
         m.settings.len(),
         m.scenes.len(),
@@ -160,12 +140,8 @@ pub fn run(args: EvalArgs) -> Result<()> {
             scenes,
             resolution,
         } => {
-            if suite == "all" {
-                for s in freeze::suites() {
-                    freeze_one(s.name, &out, &scenes, resolution)?;
-                }
-            } else {
-                freeze_one(&suite, &out, &scenes, resolution)?;
+            for spec in suite.specs() {
+                freeze_one(&spec, &out, &scenes, resolution)?;
             }
         }
         EvalCommand::Run {
@@ -179,21 +155,10 @@ pub fn run(args: EvalArgs) -> Result<()> {
         } => {
             let m = EvalManifest::read(&manifest)
                 .with_context(|| format!("reading eval manifest {}", manifest.display()))?;
-            let scenes = scenes::resolve_all(&m, &root, &manifest)?;
-            let p = make_policy_with(&policy, checkpoint.as_deref())?;
+            let scenes = resolve::resolve_all(&m, &root, &manifest)?;
+            let p = policies::load(policy, checkpoint.as_deref())?;
             let bootstrap = BootstrapConfig { resamples, seed: 0 };
-            let key = run::results_key(&m.hash(), p.as_ref());
-            let stem = format!("{}-{}", p.name(), key.short(12));
-            let (json, jsonl) = (
-                out.join(&m.name).join(format!("{stem}.json")),
-                out.join(&m.name).join(format!("{stem}.episodes.jsonl")),
-            );
-            if !force
-                && let (Ok(r), Ok(e)) = (run::read_results(&json), run::read_episodes(&jsonl))
-                && r.key == key
-                && r.bootstrap == bootstrap
-                && e.len() == m.episodes.iter().filter(|x| p.supports(&x.episode)).count()
-            {
+            if !force && let Some(json) = run::existing_results(&out, &m, p.as_ref(), &bootstrap)? {
                 println!(
                     "{} on {}: skipped, results for this manifest, policy and weights exist: {}",
                     p.name(),
@@ -202,7 +167,7 @@ pub fn run(args: EvalArgs) -> Result<()> {
                 );
                 return Ok(());
             }
-            let n = m.episodes.iter().filter(|e| p.supports(&e.episode)).count();
+            let n = run::supported(&m, p.as_ref());
             let bar = progress_bar(n as u64, &format!("{} on {}", p.name(), m.name));
             let t0 = std::time::Instant::now();
             let (results, episodes) =
@@ -235,7 +200,11 @@ pub fn run(args: EvalArgs) -> Result<()> {
                 json.display()
             );
         }
-        EvalCommand::Report { results, out } => report(&results, &out)?,
+        EvalCommand::Report { results, out } => {
+            let p = report::write_report(&results, &out)
+                .with_context(|| format!("reporting the results under {}", results.display()))?;
+            println!("{}", p.display());
+        }
         EvalCommand::Trajectories {
             manifest,
             episode,
@@ -258,48 +227,10 @@ pub fn run(args: EvalArgs) -> Result<()> {
 }
 
 #[allow(clippy::print_stdout)]
-fn report(results: &Path, out: &Path) -> Result<()> {
-    let all = rpf_eval::report::collect(results)
-        .with_context(|| format!("reading results under {}", results.display()))?;
-    if all.is_empty() {
-        bail!(
-            "no results under {} (run `rpf eval run` first)",
-            results.display()
-        );
-    }
-    let mut md = String::from("# Results\n\n");
-    if all.contains_key("base-follow") || all.contains_key("base-home") {
-        md.push_str("## Base setting (following and homing, n = 0.2, J = 30, T = 40)\n\n");
-        md.push_str(&rpf_eval::report::base_table(&all));
-        md.push('\n');
-    }
-    if let Some((svg, png)) = rpf_eval::report::sweep_figure(&all) {
-        let (ps, pp) = (out.join("sweeps.svg"), out.join("sweeps.png"));
-        rpf_core::fsio::atomic_write(&ps, svg.as_bytes())
-            .with_context(|| format!("writing {}", ps.display()))?;
-        let mut bytes = Vec::new();
-        png.write_to(
-            &mut std::io::Cursor::new(&mut bytes),
-            image::ImageFormat::Png,
-        )?;
-        rpf_core::fsio::atomic_write(&pp, &bytes)
-            .with_context(|| format!("writing {}", pp.display()))?;
-        md.push_str("## Sweeps\n\n![sweeps](sweeps.png)\n\n");
-    }
-    md.push_str("## Every suite\n\n");
-    md.push_str(&rpf_eval::report::suite_tables(&all));
-    let p = out.join("report.md");
-    rpf_core::fsio::atomic_write(&p, md.as_bytes())
-        .with_context(|| format!("writing {}", p.display()))?;
-    println!("{}", p.display());
-    Ok(())
-}
-
-#[allow(clippy::print_stdout)]
 fn trajectories(
     manifest: &Path,
     episode: usize,
-    policies: &str,
+    names: &[PolicyName],
     checkpoint: Option<&Path>,
     rollouts: usize,
     out: &Path,
@@ -307,40 +238,15 @@ fn trajectories(
 ) -> Result<()> {
     let m = EvalManifest::read(manifest)
         .with_context(|| format!("reading eval manifest {}", manifest.display()))?;
-    let scenes = scenes::resolve_all(&m, root, manifest)?;
-    let e = m
-        .episodes
-        .get(episode)
-        .with_context(|| format!("episode {episode} is not in {}", manifest.display()))?;
-    let mut runs = Vec::new();
-    for name in policies.split(',').map(str::trim).filter(|s| !s.is_empty()) {
-        let p = make_policy_with(name, checkpoint)?;
-        if !p.supports(&e.episode) {
-            continue;
-        }
-        runs.push((
-            p.name(),
-            run::noisy_rollouts(&m, &scenes, episode, p.as_ref(), rollouts)?,
-        ));
-    }
-    let scene = &scenes[&e.episode.scene_id];
-    let grid = rpf_scenes::NavGrid::build(
-        scene,
-        &scene.variant(e.episode.exec_r),
-        &rpf_scenes::NavConfig::default(),
-    );
-    let start = e.episode.start;
-    let path: Vec<rpf_core::Pose> = e
-        .episode
-        .memory_spec()
-        .path_poses
+    let scenes = resolve::resolve_all(&m, root, manifest)?;
+    let loaded = names
         .iter()
-        .map(|p| start.compose(p))
-        .chain(std::iter::once(e.episode.goal))
-        .collect();
-    let img = rpf_eval::report::trajectory_picture(&grid, &path, &runs, &e.episode.goal, 3);
-    img.save(out)
-        .with_context(|| format!("writing {}", out.display()))?;
+        .map(|&n| policies::load(n, checkpoint))
+        .collect::<Result<Vec<_>, _>>()?;
+    let refs: Vec<&dyn Policy> = loaded.iter().map(|p| p.as_ref()).collect();
+    let img = report::trajectories(&m, &scenes, episode, &refs, rollouts, 3)
+        .with_context(|| format!("drawing episode {episode} of {}", manifest.display()))?;
+    report::write_png(out, &img)?;
     println!("{}", out.display());
     Ok(())
 }

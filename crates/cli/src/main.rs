@@ -1,10 +1,11 @@
 //! `rpf`: the command-line driver of the pipeline. Every subcommand parses
-//! its arguments and calls into the library crates.
+//! its arguments, shows progress and calls into the library crates.
 
-mod dagger;
+mod bench_cmd;
 mod datagen_cmd;
 mod episode_cmd;
 mod eval_cmd;
+mod progress;
 mod scenes_cmd;
 mod train_cmd;
 
@@ -33,7 +34,7 @@ enum Command {
     /// Evaluation: frozen manifests, policies, results and reports.
     Eval(eval_cmd::EvalArgs),
     /// Benchmarks that print throughput figures.
-    Bench(scenes_cmd::BenchArgs),
+    Bench(bench_cmd::BenchArgs),
 }
 
 fn main() -> Result<()> {
@@ -56,6 +57,6 @@ fn main() -> Result<()> {
         Command::Datagen(a) => datagen_cmd::run(a),
         Command::Train(a) => train_cmd::run(a),
         Command::Eval(a) => eval_cmd::run(a),
-        Command::Bench(a) => scenes_cmd::bench(a),
+        Command::Bench(a) => bench_cmd::run(a),
     }
 }

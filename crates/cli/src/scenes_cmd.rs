@@ -1,11 +1,12 @@
-//! `rpf scenes ...` and `rpf bench ...`.
+//! `rpf scenes ...`.
 
 use std::path::PathBuf;
 
 use anyhow::{Context, Result, bail};
 use clap::{Args, Subcommand};
-use indicatif::{ProgressBar, ProgressStyle};
 use rpf_scenes::{Camera, Frame, NavConfig, NavGrid, Renderer, Split, house, load_scene};
+
+use crate::progress::progress_bar;
 
 #[derive(Debug, Args)]
 pub struct ScenesArgs {
@@ -97,47 +98,6 @@ enum ScenesCommand {
     },
 }
 
-#[derive(Debug, Args)]
-pub struct BenchArgs {
-    #[command(subcommand)]
-    command: BenchCommand,
-}
-
-#[derive(Debug, Subcommand)]
-enum BenchCommand {
-    /// House generation throughput.
-    Generate {
-        /// Houses to generate.
-        #[arg(long, default_value_t = 8)]
-        count: u32,
-    },
-    /// Renderer throughput on generated houses, one line per resolution.
-    Render {
-        /// Houses to average over (train split, indices 0..houses).
-        #[arg(long, default_value_t = 3)]
-        houses: u32,
-        /// Seconds of rendering per house and resolution.
-        #[arg(long, default_value_t = 2.0)]
-        seconds: f64,
-    },
-    /// RPF training-step throughput (forward + backward + Adam).
-    Model {
-        /// Widths preset: default, paper or all.
-        #[arg(long, default_value = "all")]
-        preset: String,
-        /// Episodes per batch (J = 30, T = 40, 64x64).
-        #[arg(long, default_value_t = 8)]
-        episodes: usize,
-        /// Timed steps.
-        #[arg(long, default_value_t = 3)]
-        iterations: usize,
-    },
-    /// End-to-end dataset making throughput.
-    Datagen(crate::datagen_cmd::BenchDatagenArgs),
-    /// Expert search, geodesic fields and episode sampling throughput.
-    Expert(crate::episode_cmd::BenchExpertArgs),
-}
-
 fn parse_split(s: &str) -> Result<Split, String> {
     s.parse()
 }
@@ -164,17 +124,6 @@ fn parse_pose(s: &str) -> Result<rpf_core::Pose, String> {
             "pose {s:?}: expected three finite numbers x,y,theta"
         )),
     }
-}
-
-pub fn progress_bar(len: u64, what: &str) -> ProgressBar {
-    let bar = ProgressBar::new(len);
-    bar.set_style(
-        ProgressStyle::with_template(&format!(
-            "{{spinner}} {what} [{{bar:40}}] {{pos}}/{{len}} ({{per_sec}}, eta {{eta}})"
-        ))
-        .unwrap_or_else(|_| ProgressStyle::default_bar()),
-    );
-    bar
 }
 
 #[allow(clippy::print_stdout)]
@@ -296,94 +245,6 @@ pub fn run(args: ScenesArgs) -> Result<()> {
                     .with_context(|| format!("writing {}", d.display()))?;
             }
             println!("{}", out.display());
-        }
-    }
-    Ok(())
-}
-
-#[allow(clippy::print_stdout)]
-pub fn bench(args: BenchArgs) -> Result<()> {
-    match args.command {
-        BenchCommand::Generate { count } => {
-            let t = std::time::Instant::now();
-            let mut tris = 0usize;
-            let mut bytes = 0usize;
-            for i in 0..count {
-                let files = house::generate_house(Split::Train, i)?;
-                bytes += files.total_bytes();
-                tris += rpf_scenes::format::load_from(&files)?.triangles.len();
-            }
-            let dt = t.elapsed().as_secs_f64();
-            println!(
-                "generate: {:.1} houses/s on 1 core ({:.0} triangles, {:.0} kB per house)",
-                f64::from(count) / dt,
-                tris as f64 / f64::from(count),
-                bytes as f64 / f64::from(count) / 1e3
-            );
-        }
-        BenchCommand::Expert(a) => crate::episode_cmd::bench_expert(a)?,
-        BenchCommand::Datagen(a) => crate::datagen_cmd::bench(a)?,
-        BenchCommand::Model {
-            preset,
-            episodes,
-            iterations,
-        } => {
-            use rpf_model::{BenchOptions, ModelConfig, bench_training};
-            let presets = match preset.as_str() {
-                "default" => vec![ModelConfig::default()],
-                "paper" => vec![ModelConfig::paper()],
-                "all" => vec![ModelConfig::default(), ModelConfig::paper()],
-                other => bail!("unknown preset {other:?} (expected default, paper or all)"),
-            };
-            let options = BenchOptions {
-                episodes,
-                iterations,
-                ..BenchOptions::default()
-            };
-            let device = rpf_model::burn::tensor::Device::flex().autodiff();
-            for config in presets {
-                let report = bench_training(&config, &options, &device)?;
-                println!("{report}");
-                println!("{}", report.breakdown());
-            }
-        }
-        BenchCommand::Render { houses, seconds } => {
-            let scenes: Vec<_> = (0..houses)
-                .map(|i| {
-                    let files = house::generate_house(Split::Train, i)?;
-                    Ok(rpf_scenes::format::load_from(&files)?)
-                })
-                .collect::<Result<_>>()?;
-            let tris: usize = scenes.iter().map(|s| s.triangles.len()).sum();
-            for size in [64u32, 128] {
-                let camera = Camera {
-                    width: size,
-                    height: size,
-                    ..Camera::default()
-                };
-                let mut frames = 0u64;
-                let mut secs = 0.0;
-                for s in &scenes {
-                    let mask = s.variant(0.5);
-                    let renderer = Renderer::new(s, &mask);
-                    let grid = NavGrid::build(s, &mask, &NavConfig::default());
-                    let mut rng = rpf_core::Stream::derive("rpf bench render", &[]);
-                    let poses: Vec<_> = (0..256)
-                        .filter_map(|_| grid.sample_pose(&mut rng, 0.2))
-                        .collect();
-                    let r = rpf_scenes::bench_render(&renderer, &poses, &camera, seconds);
-                    frames += r.frames;
-                    secs += r.seconds;
-                }
-                println!(
-                    "render {size}x{size}: {:.0} frames/s per core",
-                    frames as f64 / secs
-                );
-            }
-            println!(
-                "({houses} generated train houses, world variant r = 0.5, {:.0} triangles on average, random free poses)",
-                tris as f64 / f64::from(houses.max(1))
-            );
         }
     }
     Ok(())

@@ -1,6 +1,7 @@
 //! Training data for rpf: rollouts of a behaviour policy with expert labels,
 //! written as content-addressed Parquet shards listed by dataset manifests.
 
+pub mod bench;
 pub mod config;
 pub mod error;
 pub mod policy;

@@ -2,52 +2,22 @@
 //!
 //! Round 0 is the expert with random actions injected at a configurable
 //! rate (so the data shows recovery from drift). Later rounds (DAgger) hand
-//! in a learned policy through [`LearnedPolicy`], mixed with the expert by a
-//! probability beta; its identity (e.g. the checkpoint's hash) becomes part
-//! of every shard key. datagen never depends on the model: the trait is
-//! implemented where the model lives.
+//! in a learned policy, any [`Policy`] of the policy layer (in practice the
+//! RPF adapter of `rpf-eval`), mixed with the expert by a probability beta;
+//! its identity ([`Policy::shard_key`]: the weights' hash) becomes part of
+//! every shard key. datagen never depends on the model: it sees the policy
+//! only through the trait.
 
-use rpf_scenes::Frame;
+use rpf_core::Stream;
 use rpf_sim::action::{Action, ActionMask};
-use rpf_sim::episode::Episode;
-
-use crate::shard::EpisodeRecord;
-
-/// What a learned policy sees at one step. `observation` is the only view
-/// of the world it may use; the true pose stays with the simulator.
-#[derive(Debug)]
-pub struct StepInput<'a> {
-    /// Step index.
-    pub t: usize,
-    /// The current first-person view.
-    pub observation: &'a Frame,
-}
-
-/// One episode of a learned policy (holds its recurrent state).
-pub trait EpisodeActor {
-    /// The action at this step. Called at every step of the roll-out, also
-    /// when the expert or a random action is executed instead (so that a
-    /// recurrent policy sees every observation).
-    fn act(&mut self, input: &StepInput<'_>) -> Action;
-}
-
-/// A learned behaviour policy, e.g. a trained checkpoint.
-pub trait LearnedPolicy: Sync {
-    /// Identity of the policy (e.g. `{"checkpoint": "<blake3>"}`), part of
-    /// the shard keys.
-    fn key(&self) -> serde_json::Value;
-    /// Start an episode given its memory: `memory` holds the reference and
-    /// path fields of the record that is being made (roll-out fields are
-    /// still empty).
-    fn begin<'a>(&'a self, episode: &Episode, memory: &EpisodeRecord)
-    -> Box<dyn EpisodeActor + 'a>;
-}
+use rpf_sim::expert::Expert;
+use rpf_sim::policy::{Actor, Observation, Policy, PolicyError};
 
 /// The behaviour of a datagen run.
 #[derive(Clone, Copy)]
 pub struct Behaviour<'a> {
     /// Learned policy for DAgger rounds (None: the expert drives).
-    pub learned: Option<&'a dyn LearnedPolicy>,
+    pub learned: Option<&'a dyn Policy>,
     /// Probability that the expert acts at a step when a learned policy is
     /// given.
     pub beta: f64,
@@ -58,14 +28,37 @@ pub struct Behaviour<'a> {
 impl std::fmt::Debug for Behaviour<'_> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("Behaviour")
-            .field("learned", &self.learned.map(|l| l.key()))
+            .field("learned", &self.learned.map(|l| l.shard_key()))
             .field("beta", &self.beta)
             .field("random_action_rate", &self.random_action_rate)
             .finish()
     }
 }
 
-impl Behaviour<'_> {
+impl<'a> Behaviour<'a> {
+    /// The expert with random actions injected at `random_action_rate`
+    /// (round 0).
+    pub fn expert(random_action_rate: f64) -> Self {
+        Behaviour {
+            learned: None,
+            beta: 1.0,
+            random_action_rate,
+        }
+    }
+
+    /// `learned` mixed with the expert by `beta` (a DAgger round), or the
+    /// expert alone when there is no learned policy.
+    pub fn mixed(learned: Option<&'a dyn Policy>, beta: f64, random_action_rate: f64) -> Self {
+        match learned {
+            None => Behaviour::expert(random_action_rate),
+            Some(l) => Behaviour {
+                learned: Some(l),
+                beta,
+                random_action_rate,
+            },
+        }
+    }
+
     /// Identity for shard keys.
     pub fn key(&self) -> serde_json::Value {
         match self.learned {
@@ -73,7 +66,7 @@ impl Behaviour<'_> {
                 serde_json::json!({ "policy": "expert", "random_action_rate": self.random_action_rate })
             }
             Some(l) => serde_json::json!({
-                "policy": l.key(),
+                "policy": l.shard_key(),
                 "beta": self.beta,
                 "random_action_rate": self.random_action_rate,
             }),
@@ -88,4 +81,48 @@ pub fn pick(mask: ActionMask, u: f64) -> Option<Action> {
         return None;
     }
     mask.nth(((u * n as f64) as usize).min(n - 1))
+}
+
+/// The actor that drives a datagen roll-out: at every step it labels the
+/// true pose with the expert's good actions and records the observation,
+/// then executes a random action (with probability `random_action_rate`),
+/// the learned policy's (with probability 1 - beta, when there is one) or a
+/// good action. The learned actor sees every observation, whoever acts, so
+/// that its recurrent state follows the whole roll-out.
+pub(crate) struct BehaviourActor<'a> {
+    pub(crate) expert: Expert<'a>,
+    pub(crate) learned: Option<Box<dyn Actor + 'a>>,
+    pub(crate) beta: f64,
+    pub(crate) random_action_rate: f64,
+    /// Per-episode stream of mixing, random injection and tie-breaks.
+    pub(crate) rng: Stream,
+    /// Observations so far, `[t, H, W, 3]`.
+    pub(crate) obs_images: Vec<u8>,
+    /// Good-action masks so far.
+    pub(crate) good: Vec<u8>,
+}
+
+impl Actor for BehaviourActor<'_> {
+    fn act(&mut self, obs: &Observation<'_>) -> Result<Action, PolicyError> {
+        self.obs_images.extend_from_slice(&obs.image.rgb);
+        let good = self.expert.good_actions(&obs.true_pose());
+        // Fixed draw order per step: mixing, random injection, tie-break.
+        let u_mix = self.rng.uniform();
+        let u_random = self.rng.uniform();
+        let u_pick = self.rng.uniform();
+        let learned = match self.learned.as_mut() {
+            Some(a) => Some(a.act(obs)?),
+            None => None,
+        };
+        let action = if u_random < self.random_action_rate {
+            [Action::Left, Action::Right, Action::Forward][((u_pick * 3.0) as usize).min(2)]
+        } else {
+            match learned {
+                Some(a) if u_mix >= self.beta => a,
+                _ => pick(good, u_pick).unwrap_or(Action::Stay),
+            }
+        };
+        self.good.push(good.0);
+        Ok(action)
+    }
 }

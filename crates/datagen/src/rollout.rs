@@ -3,17 +3,16 @@
 
 use std::collections::BTreeMap;
 
-use rpf_core::{Pose, Stream};
-use rpf_scenes::{Camera, Frame, Renderer, Scene};
-use rpf_sim::action::Action;
+use rpf_core::Stream;
+use rpf_scenes::{Frame, Renderer, Scene};
+use rpf_shards::EpisodeRecord;
 use rpf_sim::episode::{ClearanceBucket, Episode, EpisodeConfig, Sampler, Task};
-use rpf_sim::rollout::Simulator;
+use rpf_sim::policy::{EpisodeContext, Memory, WorldView, pose_f32, run_policy};
 use rpf_sim::world::World;
 
 use crate::config::DatagenConfig;
 use crate::error::DatagenError;
-use crate::policy::{Behaviour, StepInput, pick};
-use crate::shard::EpisodeRecord;
+use crate::policy::{Behaviour, BehaviourActor};
 
 /// Label of the stream from which an episode's choices derive.
 pub const EPISODE_STREAM: &str = "rpf-datagen episode v1";
@@ -114,36 +113,9 @@ pub struct SamplerCache<'a> {
     samplers: BTreeMap<(u8, u8, u32), Sampler<'a>>,
 }
 
-fn fix_pose(p: Pose) -> [f32; 3] {
-    [p.x as f32, p.y as f32, p.theta as f32]
-}
-
-/// Render the views at `poses` into one `[N, H, W, 3]` buffer.
-pub fn render_views(
-    renderer: &Renderer,
-    camera: &Camera,
-    poses: &[Pose],
-    frame: &mut Frame,
-) -> Vec<u8> {
-    let n = (camera.width * camera.height * 3) as usize;
-    let mut out = Vec::with_capacity(n * poses.len());
-    for p in poses {
-        renderer.render(p, camera, frame);
-        out.extend_from_slice(&frame.rgb);
-    }
-    out
-}
-
-/// The memory fields of a record (reference and path) for an episode;
-/// roll-out fields are left empty.
-pub fn memory_record(
-    ep: &Episode,
-    renderer: &Renderer,
-    camera: &Camera,
-    frame: &mut Frame,
-) -> EpisodeRecord {
-    let m = ep.memory_spec();
-    let codes = |a: &[Action]| a.iter().map(|a| a.code()).collect::<Vec<u8>>();
+/// The record of one episode's memory (reference and path fields) and
+/// identity; roll-out fields are left empty.
+fn memory_record(ep: &Episode, memory: Memory) -> EpisodeRecord {
     EpisodeRecord {
         episode: 0,
         scene_id: ep.scene_id.clone(),
@@ -154,15 +126,15 @@ pub fn memory_record(
         demo_r: ep.demo_r as f32,
         exec_r: ep.exec_r as f32,
         bucket: ep.bucket as u8,
-        height: camera.height as u16,
-        width: camera.width as u16,
-        ref_actions: codes(&m.ref_actions),
-        ref_poses: m.ref_poses.iter().copied().map(fix_pose).collect(),
-        ref_images: render_views(renderer, camera, &m.view_poses, frame),
-        path_actions: codes(&m.path_actions),
-        path_poses: m.path_poses.iter().copied().map(fix_pose).collect(),
-        homing: m.homing,
-        walk_start: fix_pose(m.walk_start),
+        height: memory.size.height as u16,
+        width: memory.size.width as u16,
+        ref_actions: memory.ref_actions,
+        ref_poses: memory.ref_poses,
+        ref_images: memory.ref_images,
+        path_actions: memory.path_actions,
+        path_poses: memory.path_poses,
+        homing: memory.homing,
+        walk_start: memory.walk_start,
         start_world: [ep.start.x, ep.start.y, ep.start.theta],
         goal_world: [ep.goal.x, ep.goal.y, ep.goal.theta],
         obs_images: Vec::new(),
@@ -173,7 +145,9 @@ pub fn memory_record(
     }
 }
 
-/// Make one episode record: sample, render the reference, roll out.
+/// Make one episode record: sample, render the reference, roll the
+/// behaviour policy out through the policy layer's closed loop, labelling
+/// every visited pose.
 pub fn make_episode<'a>(
     house: &'a HouseWorlds,
     cache: &mut SamplerCache<'a>,
@@ -191,12 +165,13 @@ pub fn make_episode<'a>(
         message,
     };
     let demo_r = rpf_sim::episode::DEMO_R;
-    let demo = house
-        .world(demo_r)
-        .ok_or_else(|| scene_err("no demonstration world".into()))?;
-    let exec = house
-        .world(plan.exec_r)
-        .ok_or_else(|| scene_err(format!("no world for r = {}", plan.exec_r)))?;
+    let view = |r: f64| -> Result<WorldView<'a>, DatagenError> {
+        match (house.world(r), house.renderer(r)) {
+            (Some(world), Some(renderer)) => Ok(WorldView { world, renderer }),
+            _ => Err(scene_err(format!("no world for r = {r}"))),
+        }
+    };
+    let (demo, exec) = (view(demo_r)?, view(plan.exec_r)?);
     let key = (plan.task as u8, plan.bucket as u8, r_key(plan.exec_r));
     let sampler = match cache.samplers.entry(key) {
         std::collections::btree_map::Entry::Occupied(o) => o.into_mut(),
@@ -210,62 +185,52 @@ pub fn make_episode<'a>(
                 exec_r: plan.exec_r,
                 noise: cfg.episodes.noise,
             };
-            v.insert(Sampler::new(demo, exec, ec).map_err(|e| scene_err(e.to_string()))?)
+            v.insert(
+                Sampler::new(demo.world, exec.world, ec).map_err(|e| scene_err(e.to_string()))?,
+            )
         }
     };
     let (ep, _) = sampler
         .sample(plan.seed)
         .map_err(|e| scene_err(e.to_string()))?;
-    let expert = exec
-        .expert(sampler.exec_field())
-        .map_err(|e| scene_err(e.to_string()))?;
-
-    let demo_renderer = house
-        .renderer(demo_r)
-        .ok_or_else(|| scene_err("no renderer".into()))?;
-    let exec_renderer = house
-        .renderer(plan.exec_r)
-        .ok_or_else(|| scene_err("no renderer".into()))?;
-    let mut rec = memory_record(&ep, demo_renderer, &cfg.camera, frame);
-    rec.episode = u64::from(shard) * u64::from(cfg.episodes_per_shard) + u64::from(index);
-
-    let mut actor = behaviour.learned.map(|l| l.begin(&ep, &rec));
-    let mut rng = Stream::derive(BEHAVIOUR_STREAM, &[ep.seed]);
-    let mut sim = Simulator::for_episode(exec, &ep).map_err(|e| scene_err(e.to_string()))?;
-    let t_steps = ep.t as usize;
-    let img = (cfg.camera.width * cfg.camera.height * 3) as usize;
-    rec.obs_images.reserve(img * t_steps);
-    rec.poses.push(fix_pose(sim.state().pose));
-    for t in 0..t_steps {
-        let pose = sim.state().pose;
-        exec_renderer.render(&pose, &cfg.camera, frame);
-        rec.obs_images.extend_from_slice(&frame.rgb);
-        let good = expert.good_actions(&pose);
-        // Fixed draw order per step: mixing, random injection, tie-break.
-        let u_mix = rng.uniform();
-        let u_random = rng.uniform();
-        let u_pick = rng.uniform();
-        // A learned policy sees every observation, whoever acts, so that
-        // its recurrent state follows the whole roll-out.
-        let learned = actor.as_mut().map(|a| {
-            a.act(&StepInput {
-                t,
-                observation: frame,
-            })
-        });
-        let action = if u_random < behaviour.random_action_rate {
-            [Action::Left, Action::Right, Action::Forward][((u_pick * 3.0) as usize).min(2)]
-        } else {
-            match learned {
-                Some(a) if u_mix >= behaviour.beta => a,
-                _ => pick(good, u_pick).unwrap_or(Action::Stay),
-            }
+    let exec_field = sampler.exec_field();
+    let memory = Memory::render(&ep, demo.renderer, &cfg.camera, frame);
+    let (rollout, obs_images, good) = {
+        let ctx = EpisodeContext {
+            episode: &ep,
+            scene: &house.scene,
+            demo,
+            exec,
+            exec_field,
+            camera: &cfg.camera,
+            memory: &memory,
         };
-        let step = sim.step(action);
-        rec.actions.push(action.code());
-        rec.good.push(good.0);
-        rec.collisions.push(step.collided);
-        rec.poses.push(fix_pose(sim.state().pose));
-    }
+        let learned = behaviour
+            .learned
+            .map(|l| l.begin(&ctx))
+            .transpose()
+            .map_err(|e| scene_err(e.to_string()))?;
+        let mut actor = BehaviourActor {
+            expert: exec
+                .world
+                .expert(exec_field)
+                .map_err(|e| scene_err(e.to_string()))?,
+            learned,
+            beta: behaviour.beta,
+            random_action_rate: behaviour.random_action_rate,
+            rng: Stream::derive(BEHAVIOUR_STREAM, &[ep.seed]),
+            obs_images: Vec::with_capacity(cfg.camera.size().rgb_len() * ep.t as usize),
+            good: Vec::with_capacity(ep.t as usize),
+        };
+        let rollout = run_policy(&ctx, &mut actor, frame).map_err(|e| scene_err(e.to_string()))?;
+        (rollout, actor.obs_images, actor.good)
+    };
+    let mut rec = memory_record(&ep, memory);
+    rec.episode = u64::from(shard) * u64::from(cfg.episodes_per_shard) + u64::from(index);
+    rec.obs_images = obs_images;
+    rec.good = good;
+    rec.actions = rollout.actions.iter().map(|a| a.code()).collect();
+    rec.collisions = rollout.collisions;
+    rec.poses = rollout.poses.iter().map(pose_f32).collect();
     Ok(rec)
 }

@@ -7,10 +7,11 @@
 
 #![allow(clippy::print_stdout)]
 
-use rpf_eval::baselines::testing::Bed;
-use rpf_eval::{EvalPolicy, ReconstructPolicy, ServoingPolicy};
+use rpf_eval::testing::Bed;
+use rpf_eval::{ReconstructPolicy, ServoingPolicy};
 use rpf_scenes::{Split, format, house};
 use rpf_sim::episode::{EpisodeConfig, Task};
+use rpf_sim::policy::Policy;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut args = std::env::args().skip(1);
@@ -21,7 +22,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     println!("policy       task    noise  success  begin ms/ep  act ms/step");
     for task in [Task::Follow, Task::Home] {
         for noise in [0.0, 0.2] {
-            for policy in [&servo as &dyn EvalPolicy, &recon] {
+            for policy in [&servo as &dyn Policy, &recon] {
                 let (mut n, mut ok, mut begin, mut act, mut steps) = (0, 0, 0.0, 0.0, 0);
                 for h in 0..houses {
                     let scene = format::load_from(&house::generate_house(Split::Test, h)?)?;

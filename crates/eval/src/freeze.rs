@@ -23,6 +23,48 @@ pub const BASE_J: u32 = 30;
 /// Base actuation noise.
 pub const BASE_NOISE: f64 = 0.2;
 
+/// The suites by name, for the command line (`all`: every suite).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+#[value(rename_all = "kebab-case")]
+pub enum SuiteChoice {
+    /// Every suite.
+    All,
+    /// A dozen episodes for the tests.
+    Tiny,
+    /// The base table, following.
+    BaseFollow,
+    /// The base table, homing.
+    BaseHome,
+    /// Actuation noise sweep, following.
+    NoiseFollow,
+    /// Actuation noise sweep, homing.
+    NoiseHome,
+    /// References closer to obstacles.
+    ObstacleFollow,
+    /// Longer paths on large houses.
+    LengthFollow,
+    /// Execution in changed worlds.
+    WorldChange,
+}
+
+impl SuiteChoice {
+    /// The chosen suites, in [`suites`] order.
+    pub fn specs(self) -> Vec<SuiteSpec> {
+        let name = match self {
+            SuiteChoice::All => return suites(),
+            SuiteChoice::Tiny => "tiny",
+            SuiteChoice::BaseFollow => "base-follow",
+            SuiteChoice::BaseHome => "base-home",
+            SuiteChoice::NoiseFollow => "noise-follow",
+            SuiteChoice::NoiseHome => "noise-home",
+            SuiteChoice::ObstacleFollow => "obstacle-follow",
+            SuiteChoice::LengthFollow => "length-follow",
+            SuiteChoice::WorldChange => "world-change",
+        };
+        suites().into_iter().filter(|s| s.name == name).collect()
+    }
+}
+
 /// A suite: which settings, how many episodes, on which houses.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SuiteSpec {
@@ -259,11 +301,10 @@ pub fn freeze(
         {
             attempts += 1;
             if attempts > spec.episodes * 20 + 100 {
-                return Err(EvalError::Policy {
-                    policy: "freeze".into(),
+                return Err(EvalError::Freeze {
+                    suite: spec.name.to_string(),
                     message: format!(
-                        "suite {}: setting {} cannot be sampled on {} {} houses",
-                        spec.name,
+                        "setting {} cannot be sampled on {} {} houses",
                         setting_label(axis, v),
                         spec.houses,
                         spec.split.as_str()
@@ -276,15 +317,14 @@ pub fn freeze(
                 &[name_seed, si as u64, attempts as u64],
             )
             .next_u64();
-            if let std::collections::btree_map::Entry::Vacant(e) = samplers.entry(h) {
-                let demo = &worlds[&(h, rkey(cfg.demo_r))];
-                let exec = &worlds[&(h, rkey(cfg.exec_r))];
-                e.insert(Sampler::new(demo, exec, cfg)?);
-            }
-            let sampler = samplers.get_mut(&h).ok_or_else(|| EvalError::Policy {
-                policy: "freeze".into(),
-                message: "sampler".into(),
-            })?;
+            let sampler = match samplers.entry(h) {
+                std::collections::btree_map::Entry::Occupied(o) => o.into_mut(),
+                std::collections::btree_map::Entry::Vacant(e) => {
+                    let demo = &worlds[&(h, rkey(cfg.demo_r))];
+                    let exec = &worlds[&(h, rkey(cfg.exec_r))];
+                    e.insert(Sampler::new(demo, exec, cfg)?)
+                }
+            };
             match sampler.sample(seed) {
                 Ok((mut ep, _)) => {
                     round_episode(&mut ep);
@@ -332,4 +372,30 @@ pub fn freeze(
         settings,
         episodes,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use clap::ValueEnum;
+
+    use super::*;
+
+    #[test]
+    fn every_suite_has_one_name_on_the_command_line() {
+        let names: Vec<&str> = suites().iter().map(|s| s.name).collect();
+        let mut chosen = Vec::new();
+        for c in SuiteChoice::value_variants() {
+            let specs = c.specs();
+            if *c == SuiteChoice::All {
+                assert_eq!(specs.len(), names.len());
+                continue;
+            }
+            assert_eq!(specs.len(), 1, "{c:?}");
+            // The command-line name is the suite's (and manifest's) name.
+            let v = c.to_possible_value().unwrap();
+            assert_eq!(v.get_name(), specs[0].name);
+            chosen.push(specs[0].name);
+        }
+        assert_eq!(chosen, names);
+    }
 }

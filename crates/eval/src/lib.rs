@@ -1,20 +1,26 @@
-//! Evaluation for rpf: frozen episode manifests replayed by any policy, the
-//! paper's baselines, metrics with bootstrap confidence intervals, and
-//! reports (tables, plots, trajectory pictures).
+//! Evaluation for rpf: frozen episode manifests replayed by any policy,
+//! every policy of the paper's comparison (the expert, open loop, visual
+//! servoing, 3D reconstruction, RPF and its variants; [`policies`]),
+//! metrics with bootstrap confidence intervals, and reports (tables, plots,
+//! trajectory pictures).
+//!
+//! Policies implement the policy layer of `rpf-sim`
+//! ([`rpf_sim::policy::Policy`]) and run through its one closed loop; the
+//! `testing` feature adds a small closed-loop bed for tests and
+//! benchmarks ([`testing`]).
 
-pub mod baselines;
 pub mod error;
 pub mod freeze;
-pub mod learned;
 pub mod manifest;
 pub mod policies;
-pub mod policy;
 pub mod report;
+pub mod resolve;
 pub mod run;
-pub mod scenes;
+#[cfg(feature = "testing")]
+pub mod testing;
 
-pub use baselines::{ReconstructConfig, ReconstructPolicy, ServoingConfig, ServoingPolicy};
 pub use error::EvalError;
-pub use learned::RpfPolicy;
 pub use manifest::EvalManifest;
-pub use policy::{Actor, EpisodeContext, EvalPolicy, Memory, StepObs, WorldView};
+pub use policies::{
+    PolicyName, ReconstructConfig, ReconstructPolicy, RpfPolicy, ServoingConfig, ServoingPolicy,
+};

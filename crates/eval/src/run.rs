@@ -7,16 +7,14 @@ use std::path::{Path, PathBuf};
 use rayon::prelude::*;
 use rpf_core::{ContentHash, Pose};
 use rpf_scenes::{Camera, Frame, Renderer, Scene};
-use rpf_sim::action::Action;
 use rpf_sim::episode::Episode;
 use rpf_sim::metrics::{Aggregate, BootstrapConfig, EpisodeMetrics, aggregate};
-use rpf_sim::rollout::Simulator;
+use rpf_sim::policy::{EpisodeContext, Memory, Policy, WorldView, run_policy};
 use rpf_sim::world::World;
 use serde::{Deserialize, Serialize};
 
 use crate::error::EvalError;
 use crate::manifest::{EvalManifest, Setting};
-use crate::policy::{EpisodeContext, EvalPolicy, Memory, StepObs, WorldView};
 
 /// Results file format version.
 pub const RESULTS_FORMAT: u32 = 1;
@@ -77,12 +75,14 @@ pub struct EvalResults {
 }
 
 /// Key of the results of a policy on a manifest.
-pub fn results_key(manifest_hash: &ContentHash, policy: &dyn EvalPolicy) -> ContentHash {
-    rpf_core::canonical_hash(
+pub fn results_key(
+    manifest_hash: &ContentHash,
+    policy: &dyn Policy,
+) -> Result<ContentHash, EvalError> {
+    Ok(rpf_core::canonical_hash(
         "rpf eval results v1",
         &(manifest_hash, policy.name(), policy.key()),
-    )
-    .unwrap_or(ContentHash([0; 32]))
+    )?)
 }
 
 fn rkey(r: f64) -> u32 {
@@ -111,9 +111,9 @@ impl<'s> Worlds<'s> {
         let built: Vec<((String, u32), (World, Renderer))> = need
             .par_iter()
             .map(|(id, k, r)| {
-                let s = scenes.get(id).ok_or_else(|| EvalError::Policy {
-                    policy: "eval".into(),
-                    message: format!("scene {id:?} was not resolved"),
+                let s = scenes.get(id).ok_or_else(|| EvalError::MissingWorld {
+                    scene: id.clone(),
+                    r: *r,
                 })?;
                 Ok((
                     (id.clone(), *k),
@@ -130,39 +130,10 @@ impl<'s> Worlds<'s> {
     fn get(&self, scene: &str, r: f64) -> Result<&(World, Renderer), EvalError> {
         self.worlds
             .get(&(scene.to_string(), rkey(r)))
-            .ok_or_else(|| EvalError::Policy {
-                policy: "eval".into(),
-                message: format!("no world for scene {scene:?} at r = {r}"),
+            .ok_or_else(|| EvalError::MissingWorld {
+                scene: scene.to_string(),
+                r,
             })
-    }
-}
-
-/// The memory of an episode rendered at `camera` in the demonstration world.
-pub fn render_memory(
-    ep: &Episode,
-    renderer: &Renderer,
-    camera: &Camera,
-    frame: &mut Frame,
-) -> Memory {
-    let m = ep.memory_spec();
-    let n = (camera.width * camera.height * 3) as usize;
-    let mut ref_images = Vec::with_capacity(n * m.view_poses.len());
-    for p in &m.view_poses {
-        renderer.render(p, camera, frame);
-        ref_images.extend_from_slice(&frame.rgb);
-    }
-    let f = |p: &Pose| [p.x as f32, p.y as f32, p.theta as f32];
-    let codes = |a: &[Action]| a.iter().map(|a| a.code()).collect::<Vec<u8>>();
-    Memory {
-        height: camera.height as usize,
-        width: camera.width as usize,
-        ref_images,
-        ref_poses: m.ref_poses.iter().map(f).collect(),
-        ref_actions: codes(&m.ref_actions),
-        path_actions: codes(&m.path_actions),
-        path_poses: m.path_poses.iter().map(f).collect(),
-        homing: m.homing,
-        walk_start: f(&m.walk_start),
     }
 }
 
@@ -173,14 +144,14 @@ fn run_one(
     ep: &Episode,
     worlds: &Worlds<'_>,
     camera: &Camera,
-    policy: &dyn EvalPolicy,
+    policy: &dyn Policy,
 ) -> Result<EpisodeResult, EvalError> {
     let scene = worlds
         .scenes
         .get(&ep.scene_id)
-        .ok_or_else(|| EvalError::Policy {
-            policy: policy.name(),
-            message: format!("scene {:?} missing", ep.scene_id),
+        .ok_or_else(|| EvalError::MissingWorld {
+            scene: ep.scene_id.clone(),
+            r: ep.exec_r,
         })?;
     let (demo_world, demo_renderer) = worlds.get(&ep.scene_id, ep.demo_r)?;
     let (exec_world, exec_renderer) = worlds.get(&ep.scene_id, ep.exec_r)?;
@@ -188,7 +159,7 @@ fn run_one(
     let exec_field = exec_world.cost_field(goal)?;
     let geodesic = exec_world.geodesic_field(goal)?;
     let mut frame = Frame::for_camera(camera);
-    let memory = render_memory(ep, demo_renderer, camera, &mut frame);
+    let memory = Memory::render(ep, demo_renderer, camera, &mut frame);
     let ctx = EpisodeContext {
         episode: ep,
         scene,
@@ -204,19 +175,11 @@ fn run_one(
         camera,
         memory: &memory,
     };
-    let mut actor = policy.begin(&ctx)?;
-    let mut sim = Simulator::for_episode(exec_world, ep)?;
-    for t in 0..ep.t as usize {
-        let state = *sim.state();
-        exec_renderer.render(&state.pose, camera, &mut frame);
-        let a = actor.act(&StepObs {
-            t,
-            image: &frame,
-            state: &state,
-        });
-        sim.step(a);
-    }
-    let rollout = sim.finish();
+    let mut actor = policy
+        .begin(&ctx)
+        .map_err(|e| EvalError::run(index, ep, e))?;
+    let rollout =
+        run_policy(&ctx, actor.as_mut(), &mut frame).map_err(|e| EvalError::run(index, ep, e))?;
     let metrics = EpisodeMetrics::of_rollout(exec_world, &geodesic, &ep.start, &rollout)?;
     Ok(EpisodeResult {
         index,
@@ -234,7 +197,7 @@ fn run_one(
 pub fn evaluate(
     m: &EvalManifest,
     scenes: &BTreeMap<String, Scene>,
-    policy: &dyn EvalPolicy,
+    policy: &dyn Policy,
     bootstrap: &BootstrapConfig,
     progress: &(dyn Fn() + Sync),
 ) -> Result<(EvalResults, Vec<EpisodeResult>), EvalError> {
@@ -277,7 +240,7 @@ pub fn evaluate(
             name: policy.name(),
             key: policy.key(),
         },
-        key: results_key(&manifest_hash, policy),
+        key: results_key(&manifest_hash, policy)?,
         bootstrap: *bootstrap,
         settings,
     };
@@ -287,12 +250,42 @@ pub fn evaluate(
 /// Paths of a results file and its per-episode JSONL under `dir`:
 /// `<dir>/<manifest>/<policy>-<key prefix>.json` and `.episodes.jsonl`.
 pub fn results_paths(dir: &Path, r: &EvalResults) -> (PathBuf, PathBuf) {
-    let stem = format!("{}-{}", r.policy.name, r.key.short(12));
-    let d = dir.join(&r.manifest);
+    paths(dir, &r.manifest, &r.policy.name, &r.key)
+}
+
+fn paths(dir: &Path, manifest: &str, policy: &str, key: &ContentHash) -> (PathBuf, PathBuf) {
+    let stem = format!("{policy}-{}", key.short(12));
+    let d = dir.join(manifest);
     (
         d.join(format!("{stem}.json")),
         d.join(format!("{stem}.episodes.jsonl")),
     )
+}
+
+/// The results of `policy` on `m` with these bootstrap settings if they
+/// exist under `dir` complete (same key, same intervals, one record per
+/// supported episode): what `rpf eval run` skips.
+pub fn existing_results(
+    dir: &Path,
+    m: &EvalManifest,
+    policy: &dyn Policy,
+    bootstrap: &BootstrapConfig,
+) -> Result<Option<PathBuf>, EvalError> {
+    let key = results_key(&m.hash(), policy)?;
+    let (json, jsonl) = paths(dir, &m.name, &policy.name(), &key);
+    let (Ok(r), Ok(e)) = (read_results(&json), read_episodes(&jsonl)) else {
+        return Ok(None);
+    };
+    let complete = r.key == key && r.bootstrap == *bootstrap && e.len() == supported(m, policy);
+    Ok(complete.then_some(json))
+}
+
+/// Episodes of `m` that `policy` supports.
+pub fn supported(m: &EvalManifest, policy: &dyn Policy) -> usize {
+    m.episodes
+        .iter()
+        .filter(|e| policy.supports(&e.episode))
+        .count()
 }
 
 /// Write results (pretty JSON) and episodes (one JSON object per line),
@@ -303,12 +296,13 @@ pub fn write_results(
     episodes: &[EpisodeResult],
 ) -> Result<(PathBuf, PathBuf), EvalError> {
     let (json, jsonl) = results_paths(dir, r);
-    let mut body = serde_json::to_vec_pretty(r).unwrap_or_default();
+    // Plain data with string keys: serialising cannot fail.
+    let mut body = serde_json::to_vec_pretty(r).expect("results serialise to JSON");
     body.push(b'\n');
     rpf_core::fsio::atomic_write(&json, &body)?;
     let mut lines = Vec::new();
     for e in episodes {
-        lines.extend(serde_json::to_vec(e).unwrap_or_default());
+        lines.extend(serde_json::to_vec(e).expect("episode results serialise to JSON"));
         lines.push(b'\n');
     }
     rpf_core::fsio::atomic_write(&jsonl, &lines)?;
@@ -348,17 +342,17 @@ pub fn noisy_rollouts(
     m: &EvalManifest,
     scenes: &BTreeMap<String, Scene>,
     index: usize,
-    policy: &dyn EvalPolicy,
+    policy: &dyn Policy,
     n: usize,
 ) -> Result<Vec<Vec<Pose>>, EvalError> {
-    let e = m.episodes.get(index).ok_or_else(|| EvalError::Policy {
-        policy: policy.name(),
-        message: format!(
-            "episode {index} is not in manifest {} ({} episodes)",
-            m.name,
-            m.episodes.len()
-        ),
-    })?;
+    let e = m
+        .episodes
+        .get(index)
+        .ok_or_else(|| EvalError::NoSuchEpisode {
+            index,
+            len: m.episodes.len(),
+            manifest: m.name.clone(),
+        })?;
     let one = EvalManifest {
         episodes: vec![e.clone()],
         ..m.clone()

@@ -4,11 +4,12 @@ use std::sync::OnceLock;
 
 use rayon::prelude::*;
 use rpf_core::{Stream, wrap_angle};
-use rpf_eval::baselines::testing::Bed;
-use rpf_eval::{EvalPolicy, ReconstructPolicy, ServoingPolicy};
+use rpf_eval::testing::Bed;
+use rpf_eval::{ReconstructPolicy, ServoingPolicy};
 use rpf_scenes::{Frame, Split, format, house};
 use rpf_sim::action::Action;
 use rpf_sim::episode::{Episode, EpisodeConfig, Task};
+use rpf_sim::policy::Policy;
 
 /// Test house 0, demonstration and execution in world r = 0.5.
 fn bed() -> &'static Bed {
@@ -29,7 +30,7 @@ fn episodes(task: Task, noise: f64, n: u64) -> Vec<Episode> {
     bed().sample(config, 0..n).expect("episodes")
 }
 
-fn successes(policy: &dyn EvalPolicy, eps: &[Episode]) -> (usize, Vec<f64>) {
+fn successes(policy: &dyn Policy, eps: &[Episode]) -> (usize, Vec<f64>) {
     let mut ok = 0;
     let mut finals = Vec::new();
     for ep in eps {
@@ -110,7 +111,7 @@ fn servoing_refuses_homing() {
     assert!(ReconstructPolicy::default().supports(home));
 }
 
-fn actions(policy: &dyn EvalPolicy, ep: &Episode) -> Vec<Action> {
+fn actions(policy: &dyn Policy, ep: &Episode) -> Vec<Action> {
     bed().run(policy, ep).expect("run").rollout.actions
 }
 
@@ -119,7 +120,7 @@ fn baselines_are_deterministic_across_runs_and_threads() {
     let eps = episodes(Task::Follow, 0.2, 3);
     let servo = ServoingPolicy::default();
     let recon = ReconstructPolicy::default();
-    let policies: [&dyn EvalPolicy; 2] = [&servo, &recon];
+    let policies: [&dyn Policy; 2] = [&servo, &recon];
     let run_all = |threads: usize| -> Vec<Vec<Action>> {
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads)

@@ -5,8 +5,9 @@ use std::path::{Path, PathBuf};
 use rpf_eval::manifest::EvalManifest;
 use rpf_eval::policies::{ExpertEval, OpenLoop};
 use rpf_eval::run::{self, EpisodeResult};
-use rpf_eval::{EvalError, EvalPolicy, freeze, scenes};
+use rpf_eval::{EvalError, freeze, resolve};
 use rpf_sim::metrics::{BootstrapConfig, aggregate};
+use rpf_sim::policy::Policy;
 
 fn tiny_path() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../manifests/eval/tiny.json")
@@ -15,9 +16,9 @@ fn tiny_path() -> PathBuf {
 fn replay(
     m: &EvalManifest,
     root: &Path,
-    policy: &dyn EvalPolicy,
+    policy: &dyn Policy,
 ) -> (run::EvalResults, Vec<EpisodeResult>) {
-    let scenes = scenes::resolve_all(m, root, &tiny_path()).unwrap();
+    let scenes = resolve::resolve_all(m, root, &tiny_path()).unwrap();
     run::evaluate(
         m,
         &scenes,
@@ -202,7 +203,7 @@ fn every_committed_world_change_goal_is_free_and_reachable_in_its_execution_worl
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../manifests/eval/world-change.json");
     let m = EvalManifest::read(&path).unwrap();
     let t = tempfile::tempdir().unwrap();
-    let scenes = scenes::resolve_all(&m, t.path(), &path).unwrap();
+    let scenes = resolve::resolve_all(&m, t.path(), &path).unwrap();
     let mut worlds = std::collections::BTreeMap::new();
     let mut changed = 0;
     for (i, e) in m.episodes.iter().enumerate() {
@@ -227,4 +228,73 @@ fn every_committed_world_change_goal_is_free_and_reachable_in_its_execution_worl
         );
     }
     assert_eq!(changed, 400, "four of the five settings change the world");
+}
+
+/// A policy whose actor fails at step 3 of every episode.
+struct FailsAtStep3;
+
+struct FailingActor;
+
+impl rpf_sim::policy::Actor for FailingActor {
+    fn act(
+        &mut self,
+        obs: &rpf_sim::policy::Observation<'_>,
+    ) -> Result<rpf_sim::Action, rpf_sim::policy::PolicyError> {
+        if obs.t == 3 {
+            return Err(rpf_sim::policy::PolicyError::new(
+                "fails-at-3",
+                "controller step failed",
+            ));
+        }
+        Ok(rpf_sim::Action::Forward)
+    }
+}
+
+impl Policy for FailsAtStep3 {
+    fn name(&self) -> String {
+        "fails-at-3".into()
+    }
+    fn key(&self) -> serde_json::Value {
+        serde_json::json!({ "policy": "fails-at-3" })
+    }
+    fn begin<'a>(
+        &'a self,
+        _ctx: &rpf_sim::policy::EpisodeContext<'a>,
+    ) -> Result<Box<dyn rpf_sim::policy::Actor + 'a>, rpf_sim::policy::PolicyError> {
+        Ok(Box::new(FailingActor))
+    }
+}
+
+#[test]
+fn a_failing_controller_stops_the_run_naming_the_episode() {
+    let t = tempfile::tempdir().unwrap();
+    let m = EvalManifest::read(&tiny_path()).unwrap();
+    let scenes = resolve::resolve_all(&m, t.path(), &tiny_path()).unwrap();
+    let one = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
+    let e = one
+        .install(|| {
+            run::evaluate(
+                &m,
+                &scenes,
+                &FailsAtStep3,
+                &BootstrapConfig::default(),
+                &|| {},
+            )
+        })
+        .unwrap_err();
+    match &e {
+        EvalError::Episode { index, scene, .. } => {
+            assert_eq!(*index, 0);
+            assert_eq!(scene, &m.episodes[0].episode.scene_id);
+        }
+        other => panic!("expected an episode error, got {other}"),
+    }
+    let text = e.to_string();
+    assert!(
+        text.contains("episode 0") && text.contains("controller step failed"),
+        "{text}"
+    );
 }

@@ -9,6 +9,29 @@ use burn::tensor::{Device, Tensor};
 use crate::synthetic::{SyntheticSpec, synthetic_batch};
 use crate::{ModelConfig, ModelError, RpfModel};
 
+/// The network widths `rpf bench model` measures.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+#[value(rename_all = "kebab-case")]
+pub enum BenchPreset {
+    /// [`ModelConfig::default`] (16-32-64-128-128).
+    Default,
+    /// [`ModelConfig::paper`] (32-64-128-256-512).
+    Paper,
+    /// Both.
+    All,
+}
+
+impl BenchPreset {
+    /// The configs of the preset.
+    pub fn configs(self) -> Vec<ModelConfig> {
+        match self {
+            BenchPreset::Default => vec![ModelConfig::default()],
+            BenchPreset::Paper => vec![ModelConfig::paper()],
+            BenchPreset::All => vec![ModelConfig::default(), ModelConfig::paper()],
+        }
+    }
+}
+
 /// What to measure.
 #[derive(Clone, Debug, PartialEq)]
 pub struct BenchOptions {

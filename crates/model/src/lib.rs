@@ -33,7 +33,7 @@ mod train;
 pub use batch::{
     BatchTensors, EpisodeBatch, MemoryBatch, NUM_ACTIONS, POSITION_SCALE_M, PathSpec, pose_features,
 };
-pub use bench::{BenchOptions, BenchReport, PhaseTimes, bench_training};
+pub use bench::{BenchOptions, BenchPreset, BenchReport, PhaseTimes, bench_training};
 pub use config::{ModelConfig, Variant};
 pub use error::ModelError;
 pub use model::{

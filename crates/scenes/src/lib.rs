@@ -10,6 +10,7 @@
 //!   pipeline; this crate's own tests and examples turn it on through a
 //!   dev-dependency on the crate itself.
 
+pub mod bench;
 pub mod error;
 pub mod format;
 pub mod house;

@@ -139,7 +139,7 @@ pub struct SceneObject {
     /// Listed as removable furniture in the sidecar.
     pub removable: bool,
     /// The object's world-change key u in [0, 1): a removable object is
-    /// present in world variant r iff u < r (DESIGN section 2). Derived from
+    /// present in world variant r iff u < r (docs/DESIGN.md section 2). Derived from
     /// the scene id and the object name, so it never changes when other
     /// objects change.
     pub u: f64,

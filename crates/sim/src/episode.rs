@@ -279,16 +279,6 @@ impl Episode {
         }
     }
 
-    /// The poses at which the memory's images are taken, in memory order:
-    /// the reference poses, reversed for homing (still the forward-walk
-    /// views).
-    pub fn memory_view_poses(&self) -> Vec<Pose> {
-        match self.task {
-            Task::Follow => self.reference.poses.clone(),
-            Task::Home => self.reference.poses.iter().rev().copied().collect(),
-        }
-    }
-
     /// The poses a noise-free execution of the memory's actions visits from
     /// the start in an unchanged world.
     pub fn memory_path_poses(&self) -> Vec<Pose> {

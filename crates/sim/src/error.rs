@@ -104,4 +104,7 @@ pub enum SimError {
         /// Scene id (empty for aggregates over several scenes).
         scene: String,
     },
+    /// A scene could not be generated or loaded.
+    #[error(transparent)]
+    Scene(#[from] rpf_scenes::SceneError),
 }

@@ -1,4 +1,4 @@
-//! Robot simulation for rpf (DESIGN sections 3 and 4), free of rendering:
+//! Robot simulation for rpf (docs/DESIGN.md, sections 3 and 4):
 //!
 //! - [`action`]: the four macro-actions (stay, left 30 deg, right 30 deg,
 //!   forward 0.40 m) and 4-bit action masks;
@@ -13,8 +13,11 @@
 //! - [`geodesic`]: geodesic distance fields for the metrics;
 //! - [`episode`]: reference paths, following and homing tasks, clearance
 //!   buckets and the serde [`Episode`] frozen in manifests;
-//! - [`rollout`]: closed-loop execution of any policy ([`run_episode`],
-//!   [`Simulator`]) and the expert as a policy;
+//! - [`rollout`]: the simulator ([`Simulator`]), the one closed loop
+//!   ([`run_episode`]) and the expert's action choice ([`ExpertPolicy`]);
+//! - [`policy`]: the policy layer: [`Memory`], [`EpisodeContext`],
+//!   [`Observation`], the [`Policy`] and [`Actor`] traits and the rendering
+//!   closed loop [`run_policy`] that evaluation, datagen and tests share;
 //! - [`metrics`]: success, SPL, normalised distance, and aggregation with
 //!   seeded bootstrap intervals.
 //!
@@ -29,13 +32,16 @@
 //! let mut sampler = Sampler::new(&world, &world, EpisodeConfig::base(Task::Follow))?;
 //! let (episode, _) = sampler.sample(7)?;
 //! let mut expert = ExpertPolicy::new(world.expert(sampler.exec_field())?, episode.seed);
-//! let rollout = run_episode(&world, &episode, |_, s| expert.act(&s.pose))?;
+//! let rollout = run_episode(&world, &episode, |_, s| {
+//!     Ok::<_, rpf_sim::SimError>(expert.act(&s.pose))
+//! })?;
 //! let geo = world.geodesic_field((episode.goal.x, episode.goal.y))?;
 //! let m = rpf_sim::EpisodeMetrics::of_rollout(&world, &geo, &episode.start, &rollout)?;
 //! # let _ = m; Ok(()) }
 //! ```
 
 pub mod action;
+pub mod bench;
 pub mod episode;
 pub mod error;
 pub mod expert;
@@ -43,6 +49,7 @@ pub mod geodesic;
 pub mod lattice;
 pub mod metrics;
 pub mod noise;
+pub mod policy;
 pub mod rollout;
 pub mod world;
 
@@ -57,5 +64,9 @@ pub use geodesic::GeodesicField;
 pub use lattice::{HEADINGS, Lattice, heading_angle, heading_index};
 pub use metrics::{Aggregate, BootstrapConfig, EpisodeMetrics, Estimate, aggregate};
 pub use noise::{Actuation, NoiseModel, actuation_stream};
+pub use policy::{
+    Actor, EpisodeContext, Memory, Observation, Policy, PolicyError, RunError, WorldView,
+    run_policy,
+};
 pub use rollout::{ExpertPolicy, Rollout, SimState, Simulator, run_episode};
 pub use world::{Step, World};

@@ -1,6 +1,6 @@
 //! Per-episode metrics and their aggregation with bootstrap intervals.
 //!
-//! Per episode (DESIGN section 4), with geodesic distances in the execution
+//! Per episode (docs/DESIGN.md section 4), with geodesic distances in the execution
 //! world ([`crate::geodesic`]):
 //!
 //! - l = geodesic distance from the start to the goal (also the initial

@@ -1,4 +1,4 @@
-//! Actuation noise (DESIGN section 3).
+//! Actuation noise (docs/DESIGN.md section 3).
 //!
 //! N_t(mu, sigma, d) is a normal of mean mu and standard deviation sigma
 //! truncated to the open interval (mu - d, mu + d). With noise factor n:

@@ -1,4 +1,4 @@
-//! Closed-loop execution of an episode by any policy.
+//! The simulator and the closed-loop execution of an episode.
 
 use rpf_core::{Pose, Stream};
 
@@ -135,14 +135,18 @@ impl<'a> Simulator<'a> {
 }
 
 /// Run an episode for its T steps in its execution world, asking `policy`
-/// for an action at every step.
-pub fn run_episode<F>(world: &World, episode: &Episode, mut policy: F) -> Result<Rollout, SimError>
+/// for an action at every step; the first error stops the run. This is the
+/// one closed loop of the project: [`crate::policy::run_policy`] adds the
+/// rendering of each view on top of it.
+pub fn run_episode<F, E>(world: &World, episode: &Episode, mut policy: F) -> Result<Rollout, E>
 where
-    F: FnMut(usize, &SimState) -> Action,
+    F: FnMut(usize, &SimState) -> Result<Action, E>,
+    E: From<SimError>,
 {
     let mut sim = Simulator::for_episode(world, episode)?;
     for t in 0..episode.t as usize {
-        let a = policy(t, sim.state());
+        let state = *sim.state();
+        let a = policy(t, &state)?;
         sim.step(a);
     }
     Ok(sim.finish())

@@ -450,7 +450,7 @@ pub fn train(
     };
     let dataset_hash = record.dataset.hash;
     let scenes: BTreeMap<String, Scene> = match &val_manifest {
-        Some(m) => rpf_eval::scenes::resolve_all(m, &cfg.val.scenes, &val_path)?,
+        Some(m) => rpf_eval::resolve::resolve_all(m, &cfg.val.scenes, &val_path)?,
         None => BTreeMap::new(),
     };
     let val_episodes = match &inputs.val {

@@ -3,19 +3,51 @@
 //! its Figure 4.
 
 pub mod canvas;
+pub mod pictures;
+
+pub use pictures::{episode_picture, trajectories, trajectory_picture, write_png};
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-use rpf_core::Pose;
-use rpf_scenes::NavGrid;
 use rpf_sim::metrics::{Aggregate, Estimate};
 
 use crate::error::EvalError;
 use crate::manifest::Axis;
 use crate::run::{EvalResults, read_results};
 use canvas::{Anchor, Canvas, Color};
+
+/// Write the report of every result under `results` into `out`:
+/// `report.md` (the base table, when base results exist, and one table
+/// per suite) and, when sweeps exist, `sweeps.svg` and `sweeps.png`.
+/// Returns the path of `report.md`.
+pub fn write_report(results: &Path, out: &Path) -> Result<PathBuf, EvalError> {
+    let all = collect(results)?;
+    if all.is_empty() {
+        return Err(EvalError::Invalid {
+            what: "results directory",
+            message: "no results (run `rpf eval run` first)".into(),
+            path: results.to_path_buf(),
+        });
+    }
+    let mut md = String::from("# Results\n\n");
+    if all.contains_key("base-follow") || all.contains_key("base-home") {
+        md.push_str("## Base setting (following and homing, n = 0.2, J = 30, T = 40)\n\n");
+        md.push_str(&base_table(&all));
+        md.push('\n');
+    }
+    if let Some((svg, png)) = sweep_figure(&all) {
+        rpf_core::fsio::atomic_write(&out.join("sweeps.svg"), svg.as_bytes())?;
+        write_png(&out.join("sweeps.png"), &png)?;
+        md.push_str("## Sweeps\n\n![sweeps](sweeps.png)\n\n");
+    }
+    md.push_str("## Every suite\n\n");
+    md.push_str(&suite_tables(&all));
+    let p = out.join("report.md");
+    rpf_core::fsio::atomic_write(&p, md.as_bytes())?;
+    Ok(p)
+}
 
 /// Display name, colour and column order of a policy.
 pub fn policy_style(name: &str) -> (String, Color, u32) {
@@ -455,55 +487,6 @@ pub fn sweep_figure(
     legend.sort_by_key(|l| l.2);
     let legend: Vec<(String, Color)> = legend.into_iter().map(|l| (l.0, l.1)).collect();
     Some(figure(&rows, &legend))
-}
-
-/// A top-down picture of several roll-outs over the occupancy map: the
-/// reference path (dashed green), roll-outs as polylines in each policy's
-/// colour, the start (black) and the goal (gold).
-pub fn trajectory_picture(
-    grid: &NavGrid,
-    reference: &[Pose],
-    runs: &[(String, Vec<Vec<Pose>>)],
-    goal: &Pose,
-    px: u32,
-) -> image::RgbImage {
-    let map = grid.map_image(px);
-    let (w, h) = (map.width(), map.height());
-    let mut c = Canvas::new(w, h + 24);
-    c.image(0, 0, &map);
-    let to = |p: &Pose| grid.map_pixel(p.x, p.y, px);
-    let r: Vec<(f64, f64)> = reference.iter().map(to).collect();
-    c.polyline(&r, [0, 140, 0], 2.0, true);
-    for (name, rollouts) in runs {
-        let (_, color, _) = policy_style(name);
-        for ro in rollouts {
-            let pts: Vec<(f64, f64)> = ro.iter().map(to).collect();
-            c.polyline(&pts, color, 1.5, false);
-            if let Some(&(x, y)) = pts.last() {
-                c.circle(x, y, 2.5, color);
-            }
-        }
-    }
-    if let Some(s) = reference.first().map(to) {
-        c.circle(s.0, s.1, 4.0, [0, 0, 0]);
-    }
-    let g = to(goal);
-    c.circle(g.0, g.1, 5.0, [230, 170, 0]);
-    let mut lx = 6.0;
-    for (name, _) in runs {
-        let (disp, color, _) = policy_style(name);
-        c.rect(lx, f64::from(h) + 8.0, 14.0, 9.0, color, true);
-        c.text(
-            lx + 18.0,
-            f64::from(h) + 17.0,
-            &disp,
-            11.0,
-            [0, 0, 0],
-            Anchor::Start,
-        );
-        lx += 30.0 + disp.len() as f64 * 8.0;
-    }
-    c.finish().1
 }
 
 #[cfg(test)]

@@ -4,7 +4,7 @@
 use rpf_core::{Pose, wrap_angle};
 use rpf_sim::{
     Action, BootstrapConfig, ClearanceBucket, Episode, EpisodeConfig, EpisodeMetrics, ExpertPolicy,
-    Sampler, Task, aggregate, default_steps, homing_actions, homing_poses, run_episode,
+    Sampler, SimError, Task, aggregate, default_steps, homing_actions, homing_poses, run_episode,
 };
 
 use crate::common::{house_world, room};
@@ -141,10 +141,13 @@ fn homing_episodes_start_at_the_end_turned_around() {
         assert!(p.distance(&path[i + 1]) < 1e-9);
     }
     assert!(p.distance(&h.goal) < 1e-9);
-    // Memory images stay the forward-walk views, reversed.
-    let views = h.memory_view_poses();
-    assert_eq!(views[0], h.reference.poses[30]);
-    assert_eq!(views[30], h.reference.poses[0]);
+    // Memory images stay the forward-walk views p_0..p_{J-1}, in walk
+    // order, for both tasks.
+    let views = h.memory_spec().view_poses;
+    assert_eq!(views, f.memory_spec().view_poses);
+    assert_eq!(views.len(), 30);
+    assert_eq!(views[0], h.reference.poses[0]);
+    assert_eq!(views[29], h.reference.poses[29]);
 }
 
 #[test]
@@ -190,12 +193,12 @@ fn expert_and_open_loop_runs() {
         let geo = world.geodesic_field((ep.goal.x, ep.goal.y)).unwrap();
         // The expert under noise 0.2.
         let mut policy = ExpertPolicy::new(ex, seed);
-        let run = run_episode(world, &ep, |_, s| policy.act(&s.pose)).unwrap();
+        let run = run_episode(world, &ep, |_, s| Ok::<_, SimError>(policy.act(&s.pose))).unwrap();
         assert_eq!(run.actions.len(), 40);
         assert_eq!(run.poses.len(), 41);
         let again = {
             let mut policy = ExpertPolicy::new(ex, seed);
-            run_episode(world, &ep, |_, s| policy.act(&s.pose)).unwrap()
+            run_episode(world, &ep, |_, s| Ok::<_, SimError>(policy.act(&s.pose))).unwrap()
         };
         assert_eq!(run, again, "runs must replay exactly");
         expert_records.push(EpisodeMetrics::of_rollout(world, &geo, &ep.start, &run).unwrap());
@@ -204,7 +207,7 @@ fn expert_and_open_loop_runs() {
         quiet.noise = 0.0;
         let memory = quiet.memory_actions();
         let open = run_episode(world, &quiet, |t, _| {
-            memory.get(t).copied().unwrap_or(Action::Stay)
+            Ok::<_, SimError>(memory.get(t).copied().unwrap_or(Action::Stay))
         })
         .unwrap();
         assert_eq!(&open.poses[..31], &ep.reference.poses[..]);
@@ -224,8 +227,13 @@ fn expert_and_open_loop_runs() {
 fn episodes_refuse_other_worlds() {
     let ep = sample(Task::Follow, ClearanceBucket::Far, 0.5, 0);
     let other = room(6.0, 6.0, &[]);
-    assert!(run_episode(&other, &ep, |_, _| Action::Stay).is_err());
-    assert!(run_episode(house_world(0.9), &ep, |_, _| Action::Stay).is_err());
+    assert!(run_episode(&other, &ep, |_, _| Ok::<_, SimError>(Action::Stay)).is_err());
+    assert!(
+        run_episode(house_world(0.9), &ep, |_, _| Ok::<_, SimError>(
+            Action::Stay
+        ))
+        .is_err()
+    );
     assert!(Sampler::new(house_world(0.5), &other, EpisodeConfig::base(Task::Home)).is_err());
 }
 

@@ -1,4 +1,4 @@
-//! Statistical tests of the actuation noise model (DESIGN section 3).
+//! Statistical tests of the actuation noise model (docs/DESIGN.md section 3).
 
 use rpf_core::{Pose, wrap_angle};
 use rpf_sim::noise::{STEP_SIGMA, TURN_SIGMA, trunc_normal_std};

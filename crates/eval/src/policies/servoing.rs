@@ -45,9 +45,9 @@ use rpf_sim::episode::{Episode, Task};
 use rpf_sim::world::World;
 use serde::{Deserialize, Serialize};
 
-use crate::baselines::features::{Extractor, FeatureConfig, Features, match_mutual, to_gray};
 use crate::error::EvalError;
-use crate::policy::{Actor, EpisodeContext, EvalPolicy, StepObs};
+use crate::policies::features::{Extractor, FeatureConfig, Features, match_mutual, to_gray};
+use rpf_sim::policy::{Actor, EpisodeContext, Observation, Policy, PolicyError};
 
 /// Parameters of visual servoing.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -142,7 +142,7 @@ fn pose_gap(a: &Pose, b: &Pose) -> f64 {
         + wrap_angle(a.theta - b.theta).abs() / rpf_sim::action::TURN * rpf_sim::action::STEP
 }
 
-impl EvalPolicy for ServoingPolicy {
+impl Policy for ServoingPolicy {
     fn name(&self) -> String {
         "servoing".into()
     }
@@ -155,19 +155,19 @@ impl EvalPolicy for ServoingPolicy {
         episode.task == Task::Follow
     }
 
-    fn begin<'a>(&'a self, ctx: &EpisodeContext<'a>) -> Result<Box<dyn Actor + 'a>, EvalError> {
+    fn begin<'a>(&'a self, ctx: &EpisodeContext<'a>) -> Result<Box<dyn Actor + 'a>, PolicyError> {
         if ctx.episode.task != Task::Follow {
-            return Err(EvalError::Policy {
-                policy: self.name(),
-                message: "visual servoing cannot home: there are no images to servo to".into(),
-            });
+            return Err(PolicyError::new(
+                self.name(),
+                "visual servoing cannot home: there are no images to servo to",
+            ));
         }
         let targets = ctx.episode.reference.poses.clone();
         if targets.is_empty() {
-            return Err(EvalError::Policy {
-                policy: self.name(),
-                message: "episode has no reference poses".into(),
-            });
+            return Err(PolicyError::new(
+                self.name(),
+                "episode has no reference poses",
+            ));
         }
         let n = targets.len();
         Ok(Box::new(ServoActor {
@@ -285,13 +285,11 @@ pub fn photometric(a: &GrayImage, b: &GrayImage) -> f64 {
 }
 
 impl Actor for ServoActor<'_> {
-    fn act(&mut self, obs: &StepObs<'_>) -> Action {
+    fn act(&mut self, obs: &Observation<'_>) -> Result<Action, PolicyError> {
         // Feature extraction only fails on a broken invariant (corners
-        // outside the BRIEF margin); stay rather than act blindly.
-        self.step(&obs.true_pose()).unwrap_or_else(|e| {
-            tracing::error!("servoing: {e}");
-            Action::Stay
-        })
+        // outside the BRIEF margin): an error, never a silent stay.
+        self.step(&obs.true_pose())
+            .map_err(|e| PolicyError::new(self.policy.name(), e))
     }
 }
 

@@ -5,7 +5,7 @@
 //! ([`ReconstructConfig::views_per_action`] per action, 5 by default: 151
 //! views for J = 30, as the paper's 145 at 5x the frame rate), at a higher
 //! resolution than the observations ([`ReconstructConfig::camera`],
-//! 160 x 160). FAST + BRIEF features ([`crate::baselines::features`]) are
+//! 160 x 160). FAST + BRIEF features ([`crate::policies::features`]) are
 //! lifted to 3D with the known view pose and the renderer's depth at the
 //! keypoint: an idealised, noise-free triangulation, equivalent to the
 //! perfect structure-from-motion reconstruction with known poses that the
@@ -23,7 +23,7 @@
 //! to its nearest map descriptor (Hamming <= [`ReconstructConfig::max_hamming`]),
 //! and the 3-DoF pose (x, y, theta: height and tilt are known) is estimated
 //! by RANSAC over two-point samples and Gauss-Newton refinement
-//! ([`crate::baselines::geometry::estimate_pose`]); it is accepted with at
+//! ([`crate::policies::geometry::estimate_pose`]); it is accepted with at
 //! least [`PoseConfig::min_inliers`] inliers within
 //! [`PoseConfig::inlier_px`] pixels. RANSAC draws from
 //! `Stream::derive("rpf-eval reconstruct ransac v1", [episode seed, t])`.
@@ -80,14 +80,12 @@ use rpf_sim::expert::CostField;
 use rpf_sim::world::World;
 use serde::{Deserialize, Serialize};
 
-use crate::baselines::features::{
+use crate::error::EvalError;
+use crate::policies::features::{
     Descriptor, Extractor, FeatureConfig, Features, hamming, nearest, to_gray,
 };
-use crate::baselines::geometry::{
-    Correspondence, Pinhole, PoseConfig, PoseEstimate, estimate_pose,
-};
-use crate::error::EvalError;
-use crate::policy::{Actor, EpisodeContext, EvalPolicy, StepObs};
+use crate::policies::geometry::{Correspondence, Pinhole, PoseConfig, PoseEstimate, estimate_pose};
+use rpf_sim::policy::{Actor, EpisodeContext, Observation, Policy, PolicyError};
 
 /// Label of the RANSAC streams.
 pub const RANSAC_STREAM: &str = "rpf-eval reconstruct ransac v1";
@@ -555,7 +553,7 @@ fn segment_distance(p: (f64, f64), a: (f64, f64), b: (f64, f64)) -> f64 {
     (p.0 - a.0 - t * dx).hypot(p.1 - a.1 - t * dy)
 }
 
-impl EvalPolicy for ReconstructPolicy {
+impl Policy for ReconstructPolicy {
     fn name(&self) -> String {
         "reconstruct".into()
     }
@@ -564,21 +562,22 @@ impl EvalPolicy for ReconstructPolicy {
         serde_json::json!({ "policy": "reconstruct", "version": 1, "config": self.config })
     }
 
-    fn begin<'a>(&'a self, ctx: &EpisodeContext<'a>) -> Result<Box<dyn Actor + 'a>, EvalError> {
+    fn begin<'a>(&'a self, ctx: &EpisodeContext<'a>) -> Result<Box<dyn Actor + 'a>, PolicyError> {
+        let err = |e: EvalError| PolicyError::new(self.name(), e);
         let ep = ctx.episode;
         let poses = &ep.reference.poses;
         let (Some(first), Some(last)) = (poses.first(), poses.last()) else {
-            return Err(EvalError::Policy {
-                policy: self.name(),
-                message: "episode has no reference poses".into(),
-            });
+            return Err(PolicyError::new(
+                self.name(),
+                "episode has no reference poses",
+            ));
         };
         let goal = match ep.task {
             Task::Follow => last,
             Task::Home => first,
         };
         let key = map_key(&ctx.scene.content_hash, ep.demo_r, poses);
-        let map = self.map_for(key, ctx.demo.renderer, poses)?;
+        let map = self.map_for(key, ctx.demo.renderer, poses).map_err(err)?;
         let free = FreeSpace::build(
             &ctx.scene.meta.id,
             ctx.scene.content_hash,
@@ -591,7 +590,8 @@ impl EvalPolicy for ReconstructPolicy {
                 &[]
             },
             (goal.x, goal.y),
-        )?;
+        )
+        .map_err(err)?;
         Ok(Box::new(ReconstructActor {
             policy: self,
             episode: ep,
@@ -629,34 +629,30 @@ impl ReconstructActor<'_> {
 }
 
 impl Actor for ReconstructActor<'_> {
-    fn act(&mut self, obs: &StepObs<'_>) -> Action {
-        let feats =
-            match self
-                .policy
-                .view_features(self.exec_renderer, &obs.true_pose(), &mut self.frame)
-            {
-                Ok(f) => f,
-                Err(e) => {
-                    tracing::error!("reconstruct: feature extraction failed: {e}");
-                    return Action::Left;
-                }
-            };
+    fn act(&mut self, obs: &Observation<'_>) -> Result<Action, PolicyError> {
+        // Feature extraction only fails on a broken invariant: an error.
+        let feats = self
+            .policy
+            .view_features(self.exec_renderer, &obs.true_pose(), &mut self.frame)
+            .map_err(|e| PolicyError::new(self.policy.name(), e))?;
         let mut rng = Stream::derive(RANSAC_STREAM, &[self.episode.seed, obs.t as u64]);
         let prior = self.predicted.map(|(p, _)| p);
-        match (
-            self.policy
-                .localise(&self.map, &feats, prior.as_ref(), &mut rng),
-            self.predicted,
-        ) {
-            (Some(est), _) => self.act_from(est.pose, 0),
-            (None, Some((pose, age))) if age <= self.policy.config.coast_steps => {
-                self.act_from(pose, age)
-            }
-            (None, _) => {
-                self.predicted = None;
-                Action::Left
-            }
-        }
+        Ok(
+            match (
+                self.policy
+                    .localise(&self.map, &feats, prior.as_ref(), &mut rng),
+                self.predicted,
+            ) {
+                (Some(est), _) => self.act_from(est.pose, 0),
+                (None, Some((pose, age))) if age <= self.policy.config.coast_steps => {
+                    self.act_from(pose, age)
+                }
+                (None, _) => {
+                    self.predicted = None;
+                    Action::Left
+                }
+            },
+        )
     }
 }
 

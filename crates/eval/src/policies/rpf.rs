@@ -1,0 +1,138 @@
+//! RPF and its variants as a policy, from a saved model: the one adapter
+//! between the network and the policy layer, used by evaluation, by
+//! training's closed-loop validation and by datagen's DAgger roll-outs.
+//!
+//! The policy sees only images: the memory (reference images, actions and
+//! poses relative to the reference start, or for homing the path to walk
+//! and the walked start in the reference frame) and the current
+//! observation. It never reads the true pose. Actions are the greedy (most
+//! likely) action of the network at each step; the GRU state and the
+//! pointer carry from one step to the next. A failing network step is an
+//! error that stops the run.
+
+use std::path::Path;
+
+use rpf_core::{ContentHash, ImageSize};
+use rpf_model::burn::module::Module;
+use rpf_model::burn::tensor::Device;
+use rpf_model::{Controller, MemoryBatch, ModelCard, PathSpec, RpfModel};
+use rpf_sim::action::Action;
+use rpf_sim::policy::{Actor, EpisodeContext, Memory, Observation, Policy, PolicyError};
+
+use crate::error::EvalError;
+
+/// A trained network as a policy.
+#[derive(Debug)]
+pub struct RpfPolicy {
+    model: RpfModel,
+    card: ModelCard,
+}
+
+impl RpfPolicy {
+    /// Load a saved model directory (`weights.bpk` + `model.json`) on the
+    /// CPU, checking its hashes.
+    pub fn load(dir: &Path) -> Result<Self, EvalError> {
+        let device = Device::flex();
+        let model_err = |source| EvalError::Model {
+            path: dir.to_path_buf(),
+            source,
+        };
+        let card = RpfModel::read_card(dir).map_err(model_err)?;
+        let model = RpfModel::load(dir, &device).map_err(model_err)?;
+        Ok(Self { model, card })
+    }
+
+    /// A policy from a model in memory (e.g. during training, to validate
+    /// without saving). The model is moved to a plain device (no autodiff)
+    /// if it is not on one.
+    pub fn from_model(model: RpfModel) -> Result<Self, rpf_model::ModelError> {
+        let model = model.valid();
+        let card = model.card()?;
+        Ok(Self { model, card })
+    }
+
+    /// The model card.
+    pub fn card(&self) -> &ModelCard {
+        &self.card
+    }
+
+    /// Hash of the weights (part of result keys).
+    pub fn weights_hash(&self) -> ContentHash {
+        self.card.weights_blake3
+    }
+
+    /// The size of the images the model takes.
+    pub fn image_size(&self) -> ImageSize {
+        let [h, w] = self.card.resolution;
+        ImageSize::new(w as u32, h as u32)
+    }
+
+    fn error(&self, e: impl Into<Box<dyn std::error::Error + Send + Sync>>) -> PolicyError {
+        PolicyError::new(self.name(), e)
+    }
+}
+
+/// The memory of one episode as a model batch of one.
+pub fn memory_batch(m: &Memory) -> Result<MemoryBatch, rpf_model::ModelError> {
+    let mut b = MemoryBatch::new(m.size.h(), m.size.w(), m.len());
+    let r = b.push_reference(&m.ref_images, &m.ref_poses)?;
+    b.push_path(PathSpec {
+        reference: r,
+        actions: &m.path_actions,
+        poses: &m.path_poses,
+        homing_start: m.homing.then_some(m.walk_start),
+    })?;
+    Ok(b)
+}
+
+struct RpfActor<'a> {
+    policy: &'a RpfPolicy,
+    controller: Controller<'a>,
+}
+
+impl Actor for RpfActor<'_> {
+    fn act(&mut self, obs: &Observation<'_>) -> Result<Action, PolicyError> {
+        let out = self
+            .controller
+            .step(&obs.image.rgb)
+            .map_err(|e| self.policy.error(e))?;
+        Action::from_code(out.greedy_action(0)).map_err(|e| self.policy.error(e))
+    }
+}
+
+impl Policy for RpfPolicy {
+    fn name(&self) -> String {
+        match self.card.variant.name() {
+            "rpf" => "rpf".into(),
+            v => format!("rpf-{v}"),
+        }
+    }
+
+    fn key(&self) -> serde_json::Value {
+        serde_json::json!({
+            "policy": "rpf",
+            "variant": self.card.variant,
+            "weights_blake3": self.card.weights_blake3,
+        })
+    }
+
+    /// The form DAgger datasets were keyed with since their first round.
+    fn shard_key(&self) -> serde_json::Value {
+        serde_json::json!({
+            "checkpoint": self.card.weights_blake3,
+            "variant": self.card.variant,
+        })
+    }
+
+    fn begin<'a>(&'a self, ctx: &EpisodeContext<'a>) -> Result<Box<dyn Actor + 'a>, PolicyError> {
+        self.image_size()
+            .expect("the model", ctx.memory.size)
+            .map_err(|e| self.error(e))?;
+        let memory = memory_batch(ctx.memory).map_err(|e| self.error(e))?;
+        let controller = self.model.controller(&memory).map_err(|e| self.error(e))?;
+        Ok(Box::new(RpfActor {
+            policy: self,
+            controller,
+        }))
+    }
+}
