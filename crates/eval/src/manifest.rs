@@ -125,12 +125,13 @@ impl EvalManifest {
             scenes: &self.scenes,
             settings: &self.settings,
         };
-        let mut out = serde_json::to_string_pretty(&header).unwrap_or_default();
+        let mut out =
+            serde_json::to_string_pretty(&header).expect("a manifest header serialises to JSON");
         out.truncate(out.trim_end().trim_end_matches('}').trim_end().len());
         out.push_str(",\n  \"episodes\": [");
         for (i, e) in self.episodes.iter().enumerate() {
             out.push_str(if i == 0 { "\n    " } else { ",\n    " });
-            out.push_str(&serde_json::to_string(e).unwrap_or_default());
+            out.push_str(&serde_json::to_string(e).expect("an episode serialises to JSON"));
         }
         out.push_str(if self.episodes.is_empty() {
             "]\n}\n"

@@ -132,18 +132,18 @@ fn tampered_manifests_and_scenes_are_refused() {
     let mut m = EvalManifest::read(&tiny_path()).unwrap();
     // A scene whose files changed since freezing.
     let entry = m.scenes[0].clone();
-    scenes::resolve_scene(&entry, t.path(), &tiny_path()).unwrap();
+    resolve::resolve_scene(&entry, t.path(), &tiny_path()).unwrap();
     let obj = t.path().join("test").join(&entry.id).join("scene.obj");
     let mut text = std::fs::read_to_string(&obj).unwrap();
     text.push_str("# edited\n");
     std::fs::write(&obj, text).unwrap();
-    match scenes::resolve_scene(&entry, t.path(), &tiny_path()) {
+    match resolve::resolve_scene(&entry, t.path(), &tiny_path()) {
         Err(EvalError::SceneMismatch { scene, .. }) => assert_eq!(scene, entry.id),
         other => panic!("expected a scene mismatch, got {other:?}"),
     }
     // A manifest whose recorded hash was altered.
     m.scenes[1].hash = rpf_core::ContentHash::of_bytes(b"tampered");
-    let e = scenes::resolve_scene(&m.scenes[1], &t.path().join("fresh"), &tiny_path())
+    let e = resolve::resolve_scene(&m.scenes[1], &t.path().join("fresh"), &tiny_path())
         .unwrap_err()
         .to_string();
     assert!(e.contains(&m.scenes[1].id) && e.contains("refusing"), "{e}");

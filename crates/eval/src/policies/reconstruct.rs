@@ -508,18 +508,14 @@ impl FreeSpace {
     }
 
     /// The action towards the goal from an estimated pose (module docs).
-    pub fn action(&self, pose: &Pose) -> Action {
-        let good = self
-            .world
-            .expert(&self.field)
-            .map(|e| e.good_actions(pose))
-            .unwrap_or_default();
+    pub fn action(&self, pose: &Pose) -> Result<Action, rpf_sim::SimError> {
+        let good = self.world.expert(&self.field)?.good_actions(pose);
         if good.contains(Action::Stay) {
-            return Action::Stay;
+            return Ok(Action::Stay);
         }
         for a in [Action::Forward, Action::Left, Action::Right] {
             if good.contains(a) {
-                return a;
+                return Ok(a);
             }
         }
         // Off the free space: head for the nearest reference pose.
@@ -528,16 +524,18 @@ impl FreeSpace {
             .iter()
             .min_by(|a, b| a.distance(pose).total_cmp(&b.distance(pose)))
         else {
-            return Action::Left;
+            return Ok(Action::Left);
         };
         let bearing = wrap_angle(libm::atan2(target.y - pose.y, target.x - pose.x) - pose.theta);
-        if target.distance(pose) < 1e-6 || bearing > 0.5 * rpf_sim::action::TURN {
-            Action::Left
-        } else if bearing < -0.5 * rpf_sim::action::TURN {
-            Action::Right
-        } else {
-            Action::Forward
-        }
+        Ok(
+            if target.distance(pose) < 1e-6 || bearing > 0.5 * rpf_sim::action::TURN {
+                Action::Left
+            } else if bearing < -0.5 * rpf_sim::action::TURN {
+                Action::Right
+            } else {
+                Action::Forward
+            },
+        )
     }
 }
 
@@ -620,11 +618,14 @@ struct ReconstructActor<'a> {
 impl ReconstructActor<'_> {
     /// Act from an estimate made `age` steps ago and remember where the
     /// action should lead.
-    fn act_from(&mut self, pose: Pose, age: u32) -> Action {
-        let a = self.free.action(&pose);
+    fn act_from(&mut self, pose: Pose, age: u32) -> Result<Action, PolicyError> {
+        let a = self
+            .free
+            .action(&pose)
+            .map_err(|e| PolicyError::new(self.policy.name(), e))?;
         let next = self.free.world.step_nominal(&pose, a).pose;
         self.predicted = Some((next, age + 1));
-        a
+        Ok(a)
     }
 }
 
@@ -637,22 +638,20 @@ impl Actor for ReconstructActor<'_> {
             .map_err(|e| PolicyError::new(self.policy.name(), e))?;
         let mut rng = Stream::derive(RANSAC_STREAM, &[self.episode.seed, obs.t as u64]);
         let prior = self.predicted.map(|(p, _)| p);
-        Ok(
-            match (
-                self.policy
-                    .localise(&self.map, &feats, prior.as_ref(), &mut rng),
-                self.predicted,
-            ) {
-                (Some(est), _) => self.act_from(est.pose, 0),
-                (None, Some((pose, age))) if age <= self.policy.config.coast_steps => {
-                    self.act_from(pose, age)
-                }
-                (None, _) => {
-                    self.predicted = None;
-                    Action::Left
-                }
-            },
-        )
+        match (
+            self.policy
+                .localise(&self.map, &feats, prior.as_ref(), &mut rng),
+            self.predicted,
+        ) {
+            (Some(est), _) => self.act_from(est.pose, 0),
+            (None, Some((pose, age))) if age <= self.policy.config.coast_steps => {
+                self.act_from(pose, age)
+            }
+            (None, _) => {
+                self.predicted = None;
+                Ok(Action::Left)
+            }
+        }
     }
 }
 
@@ -713,13 +712,17 @@ mod tests {
         assert!(!g.is_free(1.0, 1.0), "the inside of the corner is not free");
         // From the start the plan walks the path: forward, then at the
         // corner a left turn, and it stays in the goal region.
-        assert_eq!(free.action(&poses[0]), Action::Forward);
-        assert_eq!(free.action(&poses[5]), Action::Left);
-        assert_eq!(free.action(&goal), Action::Stay);
+        assert_eq!(free.action(&poses[0]).unwrap(), Action::Forward);
+        assert_eq!(free.action(&poses[5]).unwrap(), Action::Left);
+        assert_eq!(free.action(&goal).unwrap(), Action::Stay);
         // A pose off the free space heads back to the path.
-        assert_eq!(free.action(&Pose::new(1.0, -1.0, 0.0)), Action::Left);
         assert_eq!(
-            free.action(&Pose::new(1.0, -1.0, std::f64::consts::FRAC_PI_2)),
+            free.action(&Pose::new(1.0, -1.0, 0.0)).unwrap(),
+            Action::Left
+        );
+        assert_eq!(
+            free.action(&Pose::new(1.0, -1.0, std::f64::consts::FRAC_PI_2))
+                .unwrap(),
             Action::Forward
         );
     }

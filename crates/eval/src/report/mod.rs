@@ -90,11 +90,11 @@ pub fn collect(dir: &Path) -> Result<BTreeMap<String, BTreeMap<String, EvalResul
         {
             for f in inner.flatten() {
                 let p = f.path();
-                let name = p
-                    .file_name()
-                    .map(|n| n.to_string_lossy().into_owned())
-                    .unwrap_or_default();
-                if name.ends_with(".json") && !name.ends_with(".episodes.jsonl") {
+                let is_summary = p.file_name().is_some_and(|n| {
+                    let n = n.to_string_lossy();
+                    n.ends_with(".json") && !n.ends_with(".episodes.jsonl")
+                });
+                if is_summary {
                     files.push(p);
                 }
             }
