@@ -66,7 +66,7 @@ pub enum EvalError {
         seed: u64,
         /// What failed.
         #[source]
-        source: RunError,
+        source: Box<RunError>,
     },
     /// A suite cannot be sampled on its houses.
     #[error("suite {suite}: {message}")]
@@ -99,7 +99,7 @@ pub enum EvalError {
         path: PathBuf,
         /// What failed.
         #[source]
-        source: rpf_model::ModelError,
+        source: Box<rpf_model::ModelError>,
     },
     /// A baseline's internal step failed (a broken invariant).
     #[error("policy {policy}: {message}")]
@@ -137,7 +137,7 @@ impl EvalError {
             index,
             scene: episode.scene_id.clone(),
             seed: episode.seed,
-            source: source.into(),
+            source: Box::new(source.into()),
         }
     }
 }

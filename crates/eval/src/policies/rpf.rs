@@ -35,7 +35,7 @@ impl RpfPolicy {
         let device = Device::flex();
         let model_err = |source| EvalError::Model {
             path: dir.to_path_buf(),
-            source,
+            source: Box::new(source),
         };
         let card = RpfModel::read_card(dir).map_err(model_err)?;
         let model = RpfModel::load(dir, &device).map_err(model_err)?;
