@@ -4,13 +4,8 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 use clap::Args;
-use rpf_core::Pose;
 use rpf_scenes::load_scene;
-use rpf_sim::{
-    Action, ClearanceBucket, Episode, EpisodeConfig, GOAL_RADIUS, Sampler, Task, World,
-    default_steps,
-};
-use serde::Serialize;
+use rpf_sim::{ClearanceBucket, EpisodeConfig, Sampler, Task, World, default_steps};
 
 use crate::bench_cmd::{parse_bucket, parse_task};
 
@@ -55,34 +50,6 @@ pub struct EpisodeArgs {
     px: u32,
 }
 
-/// What `rpf scenes episode` prints: the episode and derived values.
-#[derive(Serialize)]
-struct EpisodeReport<'a> {
-    #[serde(flatten)]
-    episode: &'a Episode,
-    memory: Memory,
-    expert: ExpertSummary,
-}
-
-#[derive(Serialize)]
-struct Memory {
-    /// Actions given to the agent (reversed and mirrored for homing).
-    actions: Vec<Action>,
-    /// World poses of the memory's images (the forward-walk views
-    /// p_0..p_{J-1}, for homing too).
-    view_poses: Vec<Pose>,
-}
-
-#[derive(Serialize)]
-struct ExpertSummary {
-    /// Expert value (actions) of the start in the execution world.
-    cost_to_go: u32,
-    /// Geodesic distance (m) start -> goal in the execution world.
-    geodesic_distance: f64,
-    /// Radius (m) of the expert's goal region.
-    goal_radius: f64,
-}
-
 #[allow(clippy::print_stdout)]
 pub fn run(args: EpisodeArgs) -> Result<()> {
     let scene = load_scene(&args.scene)
@@ -104,24 +71,7 @@ pub fn run(args: EpisodeArgs) -> Result<()> {
     let (episode, _) = sampler
         .sample(args.seed)
         .with_context(|| format!("sampling episode {} of {}", args.seed, args.scene.display()))?;
-    let expert = exec.expert(sampler.exec_field())?;
-    let geo = exec.geodesic_field((episode.goal.x, episode.goal.y))?;
-    let report = EpisodeReport {
-        episode: &episode,
-        memory: Memory {
-            actions: episode.memory_actions(),
-            view_poses: episode.memory_spec().view_poses,
-        },
-        expert: ExpertSummary {
-            cost_to_go: expert
-                .value(&episode.start)
-                .context("start cannot reach the goal")?,
-            geodesic_distance: geo
-                .distance(exec, episode.start.x, episode.start.y)
-                .context("start has no geodesic distance to the goal")?,
-            goal_radius: GOAL_RADIUS,
-        },
-    };
+    let report = rpf_sim::summary::EpisodeSummary::of(&episode, exec, sampler.exec_field())?;
     println!("{}", serde_json::to_string_pretty(&report)?);
     if let Some(path) = &args.draw {
         let img = rpf_eval::report::episode_picture(exec, &episode, sampler.exec_field(), args.px)?;

@@ -232,16 +232,9 @@ pub fn run(args: ScenesArgs) -> Result<()> {
                 .save_png(&out)
                 .with_context(|| format!("writing {}", out.display()))?;
             if let Some(d) = depth {
-                let far = frame.depth.iter().copied().fold(0.0f32, f32::max).max(1e-3);
-                let img = image::GrayImage::from_fn(width, height, |i, j| {
-                    let z = frame.depth_at(i, j);
-                    image::Luma([if z > 0.0 {
-                        (255.0 * (1.0 - z / far)) as u8
-                    } else {
-                        0
-                    }])
-                });
-                img.save(&d)
+                frame
+                    .depth_image()
+                    .save(&d)
                     .with_context(|| format!("writing {}", d.display()))?;
             }
             println!("{}", out.display());

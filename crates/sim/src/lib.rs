@@ -51,6 +51,7 @@ pub mod metrics;
 pub mod noise;
 pub mod policy;
 pub mod rollout;
+pub mod summary;
 pub mod world;
 
 pub use action::{Action, ActionMask, STEP, TURN};

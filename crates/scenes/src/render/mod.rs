@@ -318,6 +318,20 @@ impl Frame {
         self.to_rgb_image()
             .save_with_format(path, image::ImageFormat::Png)
     }
+
+    /// The depth as a grey image: near is bright, the farthest hit dark,
+    /// nothing hit black.
+    pub fn depth_image(&self) -> image::GrayImage {
+        let far = self.depth.iter().copied().fold(0.0f32, f32::max).max(1e-3);
+        image::GrayImage::from_fn(self.width, self.height, |i, j| {
+            let z = self.depth_at(i, j);
+            image::Luma([if z > 0.0 {
+                (255.0 * (1.0 - z / far)) as u8
+            } else {
+                0
+            }])
+        })
+    }
 }
 
 /// Per-triangle constants used before rasterisation (hot data).
