@@ -6,9 +6,9 @@ use std::path::PathBuf;
 use anyhow::{Context, Result, bail};
 use clap::{Args, Subcommand};
 use rpf_datagen::config::DatagenConfig;
-use rpf_datagen::manifest::{DatasetManifest, ShardStatus};
 use rpf_datagen::policy::Behaviour;
 use rpf_datagen::run::{self, RunOptions};
+use rpf_shards::manifest::{DatasetManifest, ShardStatus};
 
 use rpf_eval::RpfPolicy;
 
@@ -153,7 +153,7 @@ pub fn run(args: DatagenArgs) -> Result<()> {
                 println!(
                     "BAD shard {} ({}): {what}",
                     e.index,
-                    rpf_datagen::manifest::shard_path(&dir, &e.key).display()
+                    rpf_shards::manifest::shard_path(&dir, &e.key).display()
                 );
             }
             if !bad.is_empty() {

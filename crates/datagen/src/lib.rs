@@ -1,5 +1,7 @@
 //! Training data for rpf: rollouts of a behaviour policy with expert labels,
-//! written as content-addressed Parquet shards listed by dataset manifests.
+//! written as content-addressed Parquet shards listed by dataset manifests
+//! (the format of `rpf-shards`, which train reads without depending on
+//! this crate).
 
 pub mod bench;
 pub mod config;
@@ -9,4 +11,3 @@ pub mod rollout;
 pub mod run;
 
 pub use error::DatagenError;
-pub use rpf_shards::{self as shards, EpisodeRecord, ShardReader, manifest, shard};

@@ -13,12 +13,12 @@ use serde::Serialize;
 
 use crate::config::{ContentConfig, DatagenConfig};
 use crate::error::DatagenError;
-use crate::manifest::{
-    self, DatasetManifest, MANIFEST_FORMAT, SceneRef, ShardEntry, ShardStatus, shard_path,
-};
 use crate::policy::Behaviour;
 use crate::rollout::{HouseWorlds, SamplerCache, make_episode};
-use crate::shard::{self, SCHEMA_VERSION, ShardReader, WriteOptions, meta_keys};
+use rpf_shards::manifest::{
+    self, DatasetManifest, MANIFEST_FORMAT, SceneRef, ShardEntry, ShardStatus, shard_path,
+};
+use rpf_shards::shard::{self, SCHEMA_VERSION, ShardReader, WriteOptions, meta_keys};
 
 /// Version of the roll-out procedure; part of every shard key. Bump it
 /// whenever the same inputs would give different episodes.

@@ -4,10 +4,10 @@ use std::fs;
 use std::path::{Path, PathBuf};
 
 use rpf_datagen::config::DatagenConfig;
-use rpf_datagen::manifest::{DatasetManifest, ShardStatus, shard_path};
 use rpf_datagen::policy::Behaviour;
 use rpf_datagen::run::{self, RunOptions};
-use rpf_datagen::shard;
+use rpf_shards::manifest::{DatasetManifest, ShardStatus, shard_path};
+use rpf_shards::shard;
 
 fn tiny(root: &Path) -> DatagenConfig {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/datagen/tiny.toml");
