@@ -10,8 +10,8 @@
 //! - [`EpisodeBatch`] is the host-side batch the trainer fills;
 //!   [`RpfModel::prepare`] turns it into [`BatchTensors`].
 //! - [`RpfModel::forward`] is the teacher-forced training forward over whole
-//!   episodes and [`RpfModel::loss`] the imitation loss and accuracy;
-//!   [`train_step`] does forward, backward and an Adam step.
+//!   episodes and [`RpfModel::loss`] the imitation loss and accuracy
+//!   (`rpf-train` steps an optimizer on it; [`adam`] is the paper's).
 //! - [`Controller`] is the step-wise closed-loop API: one observation per
 //!   call, carrying (h, eta) from one to the next; it gives the same outputs
 //!   as the batched forward.
@@ -42,7 +42,7 @@ pub use model::{
 };
 pub use step::{Controller, StepOutput};
 pub use store::{CARD_FILE, CARD_FORMAT, ModelCard, WEIGHTS_FILE};
-pub use train::{TrainStats, adam, train_step};
+pub use train::adam;
 
 /// The burn API this crate is written against, re-exported so that users
 /// name the same types (`Device`, `Tensor`, optimizers).

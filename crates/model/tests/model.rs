@@ -2,11 +2,11 @@
 //! step-wise = batched, records, determinism.
 
 use burn::module::{Module, ModuleVisitor, Param};
+use burn::optim::GradientsParams;
 use burn::tensor::{Device, Tensor, TensorData};
 use rpf_model::synthetic::{SyntheticSpec, synthetic_batch};
 use rpf_model::{
     EpisodeBatch, ModelConfig, ModelError, PathSpec, RpfModel, Variant, adam, burn, read_weights,
-    train_step,
 };
 
 /// A small network at 16x16 so that the tests run in seconds.
@@ -244,11 +244,16 @@ fn overfits_a_handful_of_episodes() {
     let mut optimizer = adam();
     let mut first = None;
     let mut last = f64::INFINITY;
+    // The trainer's step: forward, loss, backward, one optimizer update.
     for _ in 0..200 {
-        let (m, stats) = train_step(model, &mut optimizer, &batch, 3e-3).unwrap();
-        model = m;
-        first.get_or_insert(stats.loss);
-        last = stats.loss;
+        let tensors = model.prepare(&batch).unwrap();
+        let output = model.forward(&tensors);
+        let loss = model.loss(&output, &tensors).unwrap();
+        let value: Vec<f32> = loss.loss.clone().into_data().try_into_vec().unwrap();
+        let grads = GradientsParams::from_grads(loss.loss.backward(), &model);
+        model = optimizer.step(3e-3, model, grads);
+        first.get_or_insert(f64::from(value[0]));
+        last = f64::from(value[0]);
     }
     let first = first.unwrap();
     assert!(last < 0.1 * first, "loss {first} -> {last}");
