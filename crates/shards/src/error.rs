@@ -19,16 +19,10 @@ pub enum ShardError {
     /// Records do not fit the schema.
     #[error("episode data does not fit the shard schema: {0}")]
     Schema(String),
-    /// A file on disk does not match its manifest entry.
-    #[error("content hash mismatch: expected {expected}, found {found}: {}", path.display())]
-    HashMismatch {
-        /// Expected hash.
-        expected: String,
-        /// Hash found.
-        found: String,
-        /// The file concerned.
-        path: PathBuf,
-    },
+    /// A file could not be read or written, or does not have its
+    /// recorded content hash.
+    #[error(transparent)]
+    Fs(#[from] rpf_core::fsio::FsError),
     /// A manifest is invalid.
     #[error("invalid {what}: {message}: {}", path.display())]
     Invalid {
@@ -39,21 +33,13 @@ pub enum ShardError {
         /// The file concerned.
         path: PathBuf,
     },
-}
-
-impl From<rpf_core::fsio::FsError> for ShardError {
-    fn from(e: rpf_core::fsio::FsError) -> Self {
-        match e {
-            rpf_core::fsio::FsError::Io(e) => ShardError::Io(e),
-            rpf_core::fsio::FsError::HashMismatch {
-                path,
-                expected,
-                found,
-            } => ShardError::HashMismatch {
-                expected: expected.to_hex(),
-                found: found.to_hex(),
-                path,
-            },
-        }
-    }
+    /// A manifest's recorded datagen config lacks what a reader needs, or
+    /// holds it in another form.
+    #[error("dataset {dataset}: {message}")]
+    Config {
+        /// Dataset name (the manifest's).
+        dataset: String,
+        /// What is missing or wrong.
+        message: String,
+    },
 }

@@ -9,7 +9,8 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use rpf_core::ContentHash;
+use rpf_core::{ContentHash, ImageSize};
+use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 
 use crate::error::ShardError;
@@ -71,9 +72,38 @@ impl DatasetManifest {
 
     /// Canonical pretty JSON with a trailing newline.
     pub fn to_json(&self) -> Vec<u8> {
-        let mut v = serde_json::to_vec_pretty(self).unwrap_or_default();
+        let mut v = serde_json::to_vec_pretty(self)
+            .expect("a manifest serialises to JSON: strings, numbers, hashes and a JSON value");
         v.push(b'\n');
         v
+    }
+
+    /// A section of the datagen config recorded in the manifest (e.g.
+    /// `camera`), read as `T`; an error names the dataset when the section
+    /// is absent or has another form.
+    pub fn config_section<T: DeserializeOwned>(&self, key: &str) -> Result<T, ShardError> {
+        let err = |message: String| ShardError::Config {
+            dataset: self.name.clone(),
+            message,
+        };
+        let value = self
+            .config
+            .get(key)
+            .ok_or_else(|| err(format!("its config records no `{key}`")))?;
+        T::deserialize(value).map_err(|e| err(format!("its config's `{key}`: {e}")))
+    }
+
+    /// The size of the dataset's images: the camera's `width` and `height`
+    /// in the recorded datagen config (`config.camera`).
+    pub fn image_size(&self) -> Result<ImageSize, ShardError> {
+        /// The part of a datagen camera that fixes the image size.
+        #[derive(Deserialize)]
+        struct CameraSize {
+            width: u32,
+            height: u32,
+        }
+        let c: CameraSize = self.config_section("camera")?;
+        Ok(ImageSize::new(c.width, c.height))
     }
 
     /// Read a manifest.
@@ -160,5 +190,35 @@ pub fn check_shard(dataset_dir: &Path, entry: &ShardEntry) -> ShardStatus {
             }
             Ok(_) => ShardStatus::Ok,
         },
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn manifest(config: serde_json::Value) -> DatasetManifest {
+        DatasetManifest {
+            format: MANIFEST_FORMAT,
+            name: "tiny".into(),
+            config_hash: ContentHash::of_bytes(b"config"),
+            config,
+            shards: Vec::new(),
+        }
+    }
+
+    #[test]
+    fn the_image_size_is_read_from_the_recorded_camera() {
+        let m = manifest(serde_json::json!({
+            "camera": {"width": 48, "height": 32, "hfov_deg": 60.0}
+        }));
+        assert_eq!(m.image_size().unwrap(), ImageSize::new(48, 32));
+        for config in [
+            serde_json::json!({"seed": 1}),
+            serde_json::json!({"camera": {"width": 48}}),
+        ] {
+            let e = manifest(config).image_size().unwrap_err().to_string();
+            assert!(e.contains("dataset tiny") && e.contains("camera"), "{e}");
+        }
     }
 }

@@ -114,6 +114,11 @@ impl EpisodeRecord {
         self.actions.len()
     }
 
+    /// The size of the episode's images.
+    pub fn image_size(&self) -> rpf_core::ImageSize {
+        rpf_core::ImageSize::new(u32::from(self.width), u32::from(self.height))
+    }
+
     /// Check internal consistency of lengths.
     pub fn check(&self) -> Result<(), String> {
         let j = self.ref_len();
@@ -419,40 +424,74 @@ fn col<'a, T: 'static>(
         })
 }
 
-fn list_u8(l: &ListArray, i: usize) -> Vec<u8> {
+/// The error of a value of column `name` whose items are not of the
+/// schema's type.
+fn item_err(name: &str, path: &Path) -> ShardError {
+    ShardError::Parquet {
+        message: format!("the items of column {name:?} have the wrong type"),
+        path: path.to_path_buf(),
+    }
+}
+
+fn list_u8(l: &ListArray, i: usize, name: &str, path: &Path) -> Result<Vec<u8>, ShardError> {
     let v = l.value(i);
     v.as_any()
         .downcast_ref::<UInt8Array>()
         .map(|a| a.values().to_vec())
-        .unwrap_or_default()
+        .ok_or_else(|| item_err(name, path))
 }
 
-fn list_pose(l: &ListArray, i: usize) -> Vec<[f32; 3]> {
+fn list_bool(l: &ListArray, i: usize, name: &str, path: &Path) -> Result<Vec<bool>, ShardError> {
     let v = l.value(i);
-    let Some(fsl) = v.as_any().downcast_ref::<FixedSizeListArray>() else {
-        return Vec::new();
-    };
+    v.as_any()
+        .downcast_ref::<BooleanArray>()
+        .map(|b| (0..b.len()).map(|k| b.value(k)).collect())
+        .ok_or_else(|| item_err(name, path))
+}
+
+fn list_pose(
+    l: &ListArray,
+    i: usize,
+    name: &str,
+    path: &Path,
+) -> Result<Vec<[f32; 3]>, ShardError> {
+    let v = l.value(i);
+    let fsl = v
+        .as_any()
+        .downcast_ref::<FixedSizeListArray>()
+        .ok_or_else(|| item_err(name, path))?;
     let vals = fsl.values();
-    let Some(f) = vals.as_any().downcast_ref::<Float32Array>() else {
-        return Vec::new();
-    };
+    let f = vals
+        .as_any()
+        .downcast_ref::<Float32Array>()
+        .ok_or_else(|| item_err(name, path))?;
     let off = fsl.offset() * 3;
     let s = &f.values()[off..off + fsl.len() * 3];
-    s.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect()
+    Ok(s.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect())
 }
 
-fn fsl_f32(a: &FixedSizeListArray, i: usize) -> [f32; 3] {
+fn fsl_f32(
+    a: &FixedSizeListArray,
+    i: usize,
+    name: &str,
+    path: &Path,
+) -> Result<[f32; 3], ShardError> {
     let v = a.value(i);
     let f = v.as_any().downcast_ref::<Float32Array>();
     f.map(|f| [f.value(0), f.value(1), f.value(2)])
-        .unwrap_or_default()
+        .ok_or_else(|| item_err(name, path))
 }
 
-fn fsl_f64(a: &FixedSizeListArray, i: usize) -> [f64; 3] {
+fn fsl_f64(
+    a: &FixedSizeListArray,
+    i: usize,
+    name: &str,
+    path: &Path,
+) -> Result<[f64; 3], ShardError> {
     let v = a.value(i);
     let f = v.as_any().downcast_ref::<Float64Array>();
     f.map(|f| [f.value(0), f.value(1), f.value(2)])
-        .unwrap_or_default()
+        .ok_or_else(|| item_err(name, path))
 }
 
 /// Decode the episodes of one record batch.
@@ -484,12 +523,6 @@ pub fn from_batch(batch: &RecordBatch, path: &Path) -> Result<Vec<EpisodeRecord>
     let collisions = col::<ListArray>(batch, "collisions", path)?;
     let mut out = Vec::with_capacity(batch.num_rows());
     for i in 0..batch.num_rows() {
-        let c = collisions.value(i);
-        let coll = c
-            .as_any()
-            .downcast_ref::<BooleanArray>()
-            .map(|b| (0..b.len()).map(|k| b.value(k)).collect())
-            .unwrap_or_default();
         let r = EpisodeRecord {
             episode: episode.value(i),
             scene_id: scene_id.value(i).to_string(),
@@ -502,20 +535,20 @@ pub fn from_batch(batch: &RecordBatch, path: &Path) -> Result<Vec<EpisodeRecord>
             bucket: bucket.value(i),
             height: height.value(i),
             width: width.value(i),
-            ref_actions: list_u8(ref_actions, i),
-            ref_poses: list_pose(ref_poses, i),
+            ref_actions: list_u8(ref_actions, i, "ref_actions", path)?,
+            ref_poses: list_pose(ref_poses, i, "ref_poses", path)?,
             ref_images: ref_images.value(i).to_vec(),
-            path_actions: list_u8(path_actions, i),
-            path_poses: list_pose(path_poses, i),
+            path_actions: list_u8(path_actions, i, "path_actions", path)?,
+            path_poses: list_pose(path_poses, i, "path_poses", path)?,
             homing: homing.value(i),
-            walk_start: fsl_f32(walk_start, i),
-            start_world: fsl_f64(start_world, i),
-            goal_world: fsl_f64(goal_world, i),
+            walk_start: fsl_f32(walk_start, i, "walk_start", path)?,
+            start_world: fsl_f64(start_world, i, "start_world", path)?,
+            goal_world: fsl_f64(goal_world, i, "goal_world", path)?,
             obs_images: obs_images.value(i).to_vec(),
-            actions: list_u8(actions, i),
-            good: list_u8(good, i),
-            poses: list_pose(poses, i),
-            collisions: coll,
+            actions: list_u8(actions, i, "actions", path)?,
+            good: list_u8(good, i, "good", path)?,
+            poses: list_pose(poses, i, "poses", path)?,
+            collisions: list_bool(collisions, i, "collisions", path)?,
         };
         r.check().map_err(|m| ShardError::Parquet {
             message: m,
@@ -555,6 +588,8 @@ impl ShardReader {
     fn from_file(file: File, path: &Path) -> Result<Self, ShardError> {
         let builder = ParquetRecordBatchReaderBuilder::try_new(file).map_err(parquet_err(path))?;
         let md = builder.metadata().clone();
+        // Parquet's key-value metadata and each of its values are optional;
+        // absent reads as none (the schema check below then refuses the file).
         let metadata: Vec<(String, String)> = md
             .file_metadata()
             .key_value_metadata()

@@ -31,6 +31,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
 use std::thread::JoinHandle;
 
+use rpf_core::fsio::FsError;
 use rpf_core::{ContentHash, Pose, Stream};
 use rpf_model::{EpisodeBatch, PathSpec};
 use rpf_shards::{DatasetManifest, EpisodeRecord, ShardEntry, ShardError, ShardReader, shard_path};
@@ -135,11 +136,14 @@ pub fn read_shard(
     };
     let found = rpf_core::fsio::hash_file(&path).map_err(|e| shard_err(e.into()))?;
     if found != entry.file_hash {
-        return Err(shard_err(ShardError::HashMismatch {
-            expected: entry.file_hash.to_hex(),
-            found: found.to_hex(),
-            path,
-        }));
+        return Err(shard_err(
+            FsError::HashMismatch {
+                path,
+                expected: entry.file_hash,
+                found,
+            }
+            .into(),
+        ));
     }
     let reader = ShardReader::open(&path).map_err(shard_err)?;
     let mut out = Vec::with_capacity(reader.rows as usize);
