@@ -204,7 +204,8 @@ impl DatagenConfig {
 
     /// blake3 of the whole resolved config (recorded in the manifest).
     pub fn hash(&self) -> ContentHash {
-        rpf_core::canonical_hash("rpf datagen config v1", self).unwrap_or(ContentHash([0; 32]))
+        rpf_core::canonical_hash("rpf datagen config v1", self)
+            .expect("a datagen config serialises to JSON: no maps, and its one path is not written")
     }
 
     /// Number of shards.

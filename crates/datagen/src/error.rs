@@ -8,16 +8,10 @@ pub enum DatagenError {
     /// A file could not be read or written.
     #[error(transparent)]
     Io(#[from] rpf_core::fsio::IoError),
-    /// A file on disk does not match its manifest entry.
-    #[error("content hash mismatch: expected {expected}, found {found}: {}", path.display())]
-    HashMismatch {
-        /// Expected hash.
-        expected: String,
-        /// Hash found.
-        found: String,
-        /// The file concerned.
-        path: PathBuf,
-    },
+    /// A file could not be read or written, or does not have its
+    /// recorded content hash.
+    #[error(transparent)]
+    Fs(#[from] rpf_core::fsio::FsError),
     /// A config or manifest is invalid.
     #[error("invalid {what}: {message}: {}", path.display())]
     Invalid {
@@ -40,27 +34,25 @@ pub enum DatagenError {
         /// What failed.
         message: String,
     },
+    /// A house changed on disk while its shards were being made.
+    #[error(
+        "scene {id} changed on disk while the dataset was being made (content hash {found}, planned with {expected}): {}",
+        path.display()
+    )]
+    SceneChanged {
+        /// Scene id.
+        id: String,
+        /// The content hash the shards were planned with.
+        expected: rpf_core::ContentHash,
+        /// The content hash of the scene loaded to make them.
+        found: rpf_core::ContentHash,
+        /// The scene directory.
+        path: PathBuf,
+    },
     /// A shard or manifest could not be read or written.
     #[error(transparent)]
     Shard(#[from] rpf_shards::ShardError),
     /// A scene could not be loaded.
     #[error(transparent)]
     Scene(#[from] rpf_scenes::SceneError),
-}
-
-impl From<rpf_core::fsio::FsError> for DatagenError {
-    fn from(e: rpf_core::fsio::FsError) -> Self {
-        match e {
-            rpf_core::fsio::FsError::Io(e) => DatagenError::Io(e),
-            rpf_core::fsio::FsError::HashMismatch {
-                path,
-                expected,
-                found,
-            } => DatagenError::HashMismatch {
-                expected: expected.to_hex(),
-                found: found.to_hex(),
-                path,
-            },
-        }
-    }
 }

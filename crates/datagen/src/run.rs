@@ -24,6 +24,11 @@ use crate::shard::{self, SCHEMA_VERSION, ShardReader, WriteOptions, meta_keys};
 /// whenever the same inputs would give different episodes.
 pub const GENERATOR_VERSION: u32 = 1;
 
+/// Why serialising a [`DatagenConfig`] cannot fail: plain fields, no maps,
+/// and its one path (`scenes`) is not written.
+const CONFIG_SERIALISES: &str =
+    "a datagen config serialises to JSON: plain fields, no maps, its one path not written";
+
 /// Where a run reads and writes.
 #[derive(Clone, Debug)]
 pub struct RunOptions {
@@ -102,7 +107,8 @@ pub fn shard_key(
         shard,
         behaviour: behaviour.key(),
     };
-    rpf_core::canonical_hash("rpf shard key v1", &m).unwrap_or(ContentHash([0; 32]))
+    rpf_core::canonical_hash("rpf shard key v1", &m)
+        .expect("a shard's key material serialises to JSON: no maps but a JSON value, no paths")
 }
 
 /// Directory of house `i`, generating the house there if it is missing.
@@ -213,11 +219,11 @@ fn build_shard(
     progress: &(dyn Fn(u64) + Sync),
 ) -> Result<ShardEntry, DatagenError> {
     if house.scene.content_hash != p.scene.hash {
-        return Err(DatagenError::Episode {
-            scene: p.scene.id.clone(),
-            shard: p.index,
-            index: 0,
-            message: "the scene changed on disk while the dataset was being made".into(),
+        return Err(DatagenError::SceneChanged {
+            id: p.scene.id.clone(),
+            expected: p.scene.hash,
+            found: house.scene.content_hash,
+            path: house::house_dir(&cfg.scenes, cfg.split, p.house),
         });
     }
     let records: Vec<_> = (0..cfg.episodes_per_shard)
@@ -238,7 +244,7 @@ fn build_shard(
             (meta_keys::KEY.into(), p.key.to_hex()),
             (
                 meta_keys::CONFIG.into(),
-                serde_json::to_string(cfg).unwrap_or_default(),
+                serde_json::to_string(cfg).expect(CONFIG_SERIALISES),
             ),
             (
                 meta_keys::WRITER.into(),
@@ -308,9 +314,14 @@ pub fn run(
             path: opts.manifest_path(cfg),
         });
     }
-    let old: BTreeMap<ContentHash, ShardEntry> = DatasetManifest::read(&opts.manifest_path(cfg))
-        .map(|m| m.shards.into_iter().map(|s| (s.key, s)).collect())
-        .unwrap_or_default();
+    // The previous manifest only saves re-reading shard footers: a shard it
+    // lists is checked against its entry, any other against its footer, so
+    // an absent or unreadable manifest just means more checking.
+    let old: BTreeMap<ContentHash, ShardEntry> =
+        match DatasetManifest::read(&opts.manifest_path(cfg)) {
+            Ok(m) => m.shards.into_iter().map(|s| (s.key, s)).collect(),
+            Err(_) => BTreeMap::new(),
+        };
 
     let mine: Vec<&ShardPlan> = plans.iter().filter(|p| range.contains(&p.index)).collect();
     let mut entries: BTreeMap<u32, ShardEntry> = BTreeMap::new();
@@ -358,7 +369,7 @@ pub fn run(
             format: MANIFEST_FORMAT,
             name: cfg.name.clone(),
             config_hash: cfg.hash(),
-            config: serde_json::to_value(cfg).unwrap_or_default(),
+            config: serde_json::to_value(cfg).expect(CONFIG_SERIALISES),
             shards: entries.into_values().collect(),
         };
         let path = opts.manifest_path(cfg);
@@ -404,7 +415,7 @@ pub fn gather(
         format: MANIFEST_FORMAT,
         name: cfg.name.clone(),
         config_hash: cfg.hash(),
-        config: serde_json::to_value(cfg).unwrap_or_default(),
+        config: serde_json::to_value(cfg).expect(CONFIG_SERIALISES),
         shards: found.into_iter().flatten().collect(),
     };
     m.write(&opts.manifest_path(cfg))?;
