@@ -3,6 +3,7 @@
 use std::fmt;
 use std::str::FromStr;
 
+use rpf_core::ImageSize;
 use serde::{Deserialize, Serialize};
 
 use crate::ModelError;
@@ -119,7 +120,8 @@ impl FromStr for Variant {
 #[derive(Clone, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ModelConfig {
-    /// Which network to build.
+    /// Which network to build (default `rpf`).
+    #[serde(default)]
     pub variant: Variant,
     /// Output channels of phi's 3x3 convolutions, each followed by a 2x2
     /// max-pool. The image height and width must be divisible by
@@ -140,7 +142,9 @@ pub struct ModelConfig {
     pub mlp_hidden: usize,
     /// State size of the policy GRU.
     pub gru_hidden: usize,
-    /// Seed of the initial weights.
+    /// Seed of the initial weights (default 0; a train config's `[model]`
+    /// leaves it out: the run's root seed seeds the model).
+    #[serde(default)]
     pub seed: u64,
 }
 
@@ -183,6 +187,13 @@ impl ModelConfig {
     pub fn with_seed(mut self, seed: u64) -> Self {
         self.seed = seed;
         self
+    }
+
+    /// The size of the images the model takes (sides beyond `u32` saturate,
+    /// which no image has).
+    pub fn image_size(&self) -> ImageSize {
+        let side = |v: usize| u32::try_from(v).unwrap_or(u32::MAX);
+        ImageSize::new(side(self.image_width), side(self.image_height))
     }
 
     /// Conv widths joined by dashes, e.g. `32-64-128-256-512`.
@@ -260,6 +271,7 @@ mod tests {
         ModelConfig::paper().validate().unwrap();
         assert_eq!(ModelConfig::paper().widths_label(), "32-64-128-256-512");
         assert_eq!(ModelConfig::paper().final_map_size(), (2, 2));
+        assert_eq!(ModelConfig::default().image_size(), ImageSize::square(64));
         let bad = ModelConfig {
             image_height: 48,
             ..ModelConfig::default()

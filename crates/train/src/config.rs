@@ -11,10 +11,12 @@
 use std::path::{Path, PathBuf};
 
 use rpf_core::ContentHash;
-use rpf_model::{ModelConfig, Variant};
+use rpf_model::ModelConfig;
 use serde::{Deserialize, Serialize};
 
 use crate::error::TrainError;
+
+mod section;
 
 /// Where the training data comes from and how it is ordered.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -35,54 +37,21 @@ fn default_datasets() -> PathBuf {
     PathBuf::from("datasets")
 }
 
-/// The network: every field of [`ModelConfig`] but the seed, which is the
-/// run's root seed.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+/// `[model]`: the network, as a [`ModelConfig`] under its own field names
+/// (the variant defaults to `rpf`) but without `seed`, which is the run's
+/// root seed; and the weights it starts from.
+///
+/// Written out as the config's fields in their order, then `init` when set:
+/// the form (and so the hash) every run has recorded.
+#[derive(Clone, Debug, PartialEq)]
 pub struct ModelSection {
-    /// Which network to build (`rpf`, `no-visual-memory`, `no-recurrence`,
-    /// `constant-increment`, `plain-gru`, `nearest-neighbour`).
-    #[serde(default)]
-    pub variant: Variant,
-    /// Output channels of phi's convolutions.
-    pub conv_widths: Vec<usize>,
-    /// Image height; must be the dataset camera's.
-    pub image_height: usize,
-    /// Image width; must be the dataset camera's.
-    pub image_width: usize,
-    /// Width of phi's first fully connected layer.
-    pub fc_hidden: usize,
-    /// Image feature width.
-    pub feature_dim: usize,
-    /// Memory read-out width.
-    pub memory_dim: usize,
-    /// Hidden width of the two-layer MLPs.
-    pub mlp_hidden: usize,
-    /// GRU state size.
-    pub gru_hidden: usize,
+    /// The network. Its `seed` is not part of the section and reads as 0:
+    /// [`TrainConfig::model_config`] gives the config seeded by the run.
+    pub config: ModelConfig,
     /// Start from the weights of this saved model directory (e.g. the
     /// previous DAgger round's `RUN_DIR/model`) instead of a fresh
     /// initialisation. Its architecture must match this section.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub init: Option<PathBuf>,
-}
-
-impl ModelSection {
-    /// The model config with the run's seed.
-    pub fn model_config(&self, seed: u64) -> ModelConfig {
-        ModelConfig {
-            variant: self.variant,
-            conv_widths: self.conv_widths.clone(),
-            image_height: self.image_height,
-            image_width: self.image_width,
-            fc_hidden: self.fc_hidden,
-            feature_dim: self.feature_dim,
-            memory_dim: self.memory_dim,
-            mlp_hidden: self.mlp_hidden,
-            gru_hidden: self.gru_hidden,
-            seed,
-        }
-    }
 }
 
 /// Learning-rate schedule after the warm-up.
@@ -270,6 +239,10 @@ pub struct TrainConfig {
     pub val: ValConfig,
 }
 
+/// Why writing out a config cannot fail.
+const SERIALISES: &str = "a train config serialises: no maps, and its paths come from TOML text \
+     (TrainConfig::check refuses any other)";
+
 fn invalid(path: &Path, message: String) -> TrainError {
     TrainError::Invalid {
         what: "train config",
@@ -389,26 +362,30 @@ impl TrainConfig {
         if self.val.closed_loop_episodes > 0 && self.val.closed_loop_houses == 0 {
             return Err("val.closed_loop_houses must be positive".into());
         }
-        self.model
-            .model_config(self.seed)
+        self.model_config()
             .validate()
             .map_err(|e| format!("model: {e}"))?;
+        // What `to_toml` and `hash` rely on: a parsed config always passes
+        // (its paths come from TOML text, its integers fit TOML's).
+        toml::to_string(self).map_err(|e| format!("the config cannot be written: {e}"))?;
+        serde_json::to_vec(self).map_err(|e| format!("the config cannot be written: {e}"))?;
         Ok(())
     }
 
-    /// The model config of the run.
+    /// The model config of the run: the `[model]` section seeded by the
+    /// root seed.
     pub fn model_config(&self) -> ModelConfig {
-        self.model.model_config(self.seed)
+        self.model.config.clone().with_seed(self.seed)
     }
 
     /// The resolved config as TOML (what `RUN_DIR/config.toml` holds).
     pub fn to_toml(&self) -> String {
-        toml::to_string(self).unwrap_or_default()
+        toml::to_string(self).expect(SERIALISES)
     }
 
     /// blake3 of the canonical JSON of the resolved config.
     pub fn hash(&self) -> ContentHash {
-        rpf_core::canonical_hash("rpf train config v1", self).unwrap_or(ContentHash([0; 32]))
+        rpf_core::canonical_hash("rpf train config v1", self).expect(SERIALISES)
     }
 }
 
@@ -458,7 +435,7 @@ every = 0
         .unwrap();
         assert_eq!(c.optim.lr, 2e-3);
         assert_eq!(c.steps, 12);
-        assert_eq!(c.model.variant, Variant::PlainGru);
+        assert_eq!(c.model.config.variant, rpf_model::Variant::PlainGru);
         assert_eq!(c.model_config().seed, 3);
         let back = TrainConfig::parse(&c.to_toml(), &[], p).unwrap();
         assert_eq!(back, c);

@@ -279,7 +279,7 @@ struct Inputs {
 }
 
 fn resolve_inputs(cfg: &TrainConfig) -> Result<Inputs, TrainError> {
-    let image = (cfg.model.image_height, cfg.model.image_width);
+    let image = (cfg.model.config.image_height, cfg.model.config.image_width);
     let manifest = read_manifest(&cfg.data.manifest)?;
     let camera = check_camera(&manifest, &cfg.data.manifest, image)?;
     let val = match &cfg.val.manifest {
@@ -539,7 +539,7 @@ pub fn train(
 
     let source = DatasetSource::new(&inputs.manifest, &cfg.data.datasets, inputs.image);
     let mut stream = EpisodeStream::start(order.clone(), source, cursor)?;
-    let uses_pointer = cfg.model.variant.uses_pointer();
+    let uses_pointer = cfg.model.config.variant.uses_pointer();
     let mut wrote_model = false;
     while step < total {
         let t0 = Instant::now();
