@@ -90,7 +90,7 @@ pub fn run(args: TrainArgs) -> Result<()> {
     let mut bar: Option<ProgressBar> = None;
     let mut smoothed: Option<f64> = None;
     let mut trained = 0u64;
-    let report = train(&cfg, &args.out, mode, &stop, &mut |e| match e {
+    let report = train(&cfg, &args.out, mode, &*stop, &mut |e| match e {
         Event::Start {
             step,
             total,

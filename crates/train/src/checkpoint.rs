@@ -31,8 +31,6 @@ use crate::error::{TrainError, io_err};
 pub const CHECKPOINT_DIR: &str = "checkpoint";
 /// Name of the previous checkpoint while a new one is swapped in.
 pub const PREVIOUS_DIR: &str = "checkpoint.old";
-/// The hashes a checkpoint's state starts with before [`write`] fills them.
-pub const UNSET: ContentHash = ContentHash([0; 32]);
 /// Model directory inside a checkpoint.
 pub const MODEL_DIR: &str = "model";
 /// Optimizer state file inside a checkpoint.
@@ -98,10 +96,11 @@ pub struct TrainState {
     pub config_hash: ContentHash,
     /// blake3 of the training dataset manifest.
     pub dataset_hash: ContentHash,
-    /// blake3 of the weights (as in the model card).
-    pub weights_blake3: ContentHash,
-    /// blake3 of `optimizer.bin`.
-    pub optimizer_blake3: ContentHash,
+    /// blake3 of the weights (as in the model card). [`write`] fills it
+    /// in (`None` before); [`read_state`] refuses a state without it.
+    pub weights_blake3: Option<ContentHash>,
+    /// blake3 of `optimizer.bin`, likewise.
+    pub optimizer_blake3: Option<ContentHash>,
 }
 
 /// A checkpoint read back.
@@ -217,11 +216,12 @@ pub fn write(
         let bytes: &[u8] = &bytes;
         fsio::atomic_write(&opt_path, bytes)?;
         let state = TrainState {
-            weights_blake3: card.weights_blake3,
-            optimizer_blake3: ContentHash::of_bytes(bytes),
+            weights_blake3: Some(card.weights_blake3),
+            optimizer_blake3: Some(ContentHash::of_bytes(bytes)),
             ..state.clone()
         };
-        let mut json = serde_json::to_vec_pretty(&state).unwrap_or_default();
+        let mut json = serde_json::to_vec_pretty(&state)
+            .expect("a training state serialises to JSON: numbers, hashes and no maps or paths");
         json.push(b'\n');
         fsio::atomic_write(&tmp.join(STATE_FILE), &json)?;
         Ok(())
@@ -236,7 +236,7 @@ pub fn find(run_dir: &Path) -> Option<PathBuf> {
         .find(|d| d.join(STATE_FILE).is_file())
 }
 
-/// Read a checkpoint's training state.
+/// Read a checkpoint's training state (with both hashes).
 pub fn read_state(dir: &Path) -> Result<TrainState, TrainError> {
     let path = dir.join(STATE_FILE);
     let bytes = fsio::read(&path)?;
@@ -252,13 +252,27 @@ pub fn read_state(dir: &Path) -> Result<TrainState, TrainError> {
             path,
         });
     }
+    recorded_hashes(&s, &path)?;
     Ok(s)
+}
+
+/// The hashes of the weights and the optimizer state a state records.
+fn recorded_hashes(s: &TrainState, path: &Path) -> Result<(ContentHash, ContentHash), TrainError> {
+    match (s.weights_blake3, s.optimizer_blake3) {
+        (Some(w), Some(o)) => Ok((w, o)),
+        _ => Err(TrainError::Invalid {
+            what: "checkpoint state",
+            message: "it records no hash of the weights or of the optimizer state".into(),
+            path: path.to_path_buf(),
+        }),
+    }
 }
 
 /// Read the checkpoint in `dir`: the model onto `device`, the optimizer
 /// state into `optimizer` (a fresh optimizer of the run's settings).
 pub fn read(dir: &Path, device: &Device, optimizer: ModuleOptimizer) -> Result<Loaded, TrainError> {
     let state = read_state(dir)?;
+    let (weights_blake3, optimizer_blake3) = recorded_hashes(&state, &dir.join(STATE_FILE))?;
     let model_dir = dir.join(MODEL_DIR);
     let model = RpfModel::load(&model_dir, device).map_err(|source| TrainError::SavedModel {
         source,
@@ -268,19 +282,19 @@ pub fn read(dir: &Path, device: &Device, optimizer: ModuleOptimizer) -> Result<L
         source,
         path: model_dir.clone(),
     })?;
-    if card.weights_blake3 != state.weights_blake3 {
+    if card.weights_blake3 != weights_blake3 {
         return Err(TrainError::Invalid {
             what: "checkpoint",
             message: format!(
                 "the state was written for weights {}, the model holds {}",
-                state.weights_blake3.short(16),
+                weights_blake3.short(16),
                 card.weights_blake3.short(16)
             ),
             path: dir.to_path_buf(),
         });
     }
     let opt_path = dir.join(OPTIMIZER_FILE);
-    let bytes = fsio::read_verified(&opt_path, &state.optimizer_blake3)?;
+    let bytes = fsio::read_verified(&opt_path, &optimizer_blake3)?;
     let optimizer = optimizer
         .from_bytes(Bytes::from_bytes_vec(bytes))
         .map_err(|e| TrainError::Invalid {

@@ -32,7 +32,7 @@ use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
 use std::thread::JoinHandle;
 
 use rpf_core::fsio::FsError;
-use rpf_core::{ContentHash, Pose, Stream};
+use rpf_core::{ContentHash, ImageSize, Pose, Stream};
 use rpf_model::{EpisodeBatch, PathSpec};
 use rpf_shards::{DatasetManifest, EpisodeRecord, ShardEntry, ShardError, ShardReader, shard_path};
 use serde::{Deserialize, Serialize};
@@ -125,14 +125,14 @@ pub fn read_shard(
     dataset_dir: &Path,
     dataset: &str,
     entry: &ShardEntry,
-    image: (usize, usize),
+    image: ImageSize,
     stop: &AtomicBool,
 ) -> Result<Vec<EpisodeRecord>, TrainError> {
     let path = shard_path(dataset_dir, &entry.key);
     let shard_err = |source: ShardError| TrainError::Shard {
         dataset: dataset.to_string(),
         index: entry.index,
-        source,
+        source: Box::new(source),
     };
     let found = rpf_core::fsio::hash_file(&path).map_err(|e| shard_err(e.into()))?;
     if found != entry.file_hash {
@@ -153,17 +153,13 @@ pub fn read_shard(
         }
         let group = group.map_err(shard_err)?;
         for r in &group {
-            let (h, w) = (usize::from(r.height), usize::from(r.width));
-            if (h, w) != image {
-                return Err(TrainError::Resolution {
+            image
+                .expect("the model", r.image_size())
+                .map_err(|source| TrainError::Resolution {
                     dataset: dataset.to_string(),
-                    got_w: w,
-                    got_h: h,
-                    want_w: image.1,
-                    want_h: image.0,
+                    source,
                     path: path.clone(),
-                });
-            }
+                })?;
         }
         out.extend(group);
     }
@@ -191,13 +187,13 @@ pub struct DatasetSource {
     pub name: String,
     /// `<datasets>/<name>`.
     pub dir: PathBuf,
-    /// Image height and width the model takes.
-    pub image: (usize, usize),
+    /// The size of the images the model takes.
+    pub image: ImageSize,
 }
 
 impl DatasetSource {
     /// The source of a manifest's shards under `datasets`.
-    pub fn new(manifest: &DatasetManifest, datasets: &Path, image: (usize, usize)) -> Self {
+    pub fn new(manifest: &DatasetManifest, datasets: &Path, image: ImageSize) -> Self {
         Self {
             name: manifest.name.clone(),
             dir: datasets.join(&manifest.name),

@@ -8,6 +8,21 @@ pub enum TrainError {
     /// A file could not be read or written.
     #[error(transparent)]
     Io(#[from] rpf_core::fsio::IoError),
+    /// A file could not be read or written, or does not have its recorded
+    /// content hash.
+    #[error(transparent)]
+    Fs(#[from] rpf_core::fsio::FsError),
+    /// A record could not be serialised (e.g. a path that is not UTF-8);
+    /// nothing was written.
+    #[error("cannot write {what}: {message}: {}", path.display())]
+    Serialise {
+        /// What kind of record.
+        what: &'static str,
+        /// What went wrong.
+        message: String,
+        /// The file it was for.
+        path: PathBuf,
+    },
     /// A config, run record, checkpoint or metrics file is invalid or does
     /// not fit the run.
     #[error("invalid {what}: {message}: {}", path.display())]
@@ -26,30 +41,26 @@ pub enum TrainError {
         dataset: String,
         /// Index of the shard in the manifest.
         index: u32,
-        /// What went wrong (names the shard file).
+        /// What went wrong (names the shard file); boxed to keep every
+        /// result small.
         #[source]
-        source: rpf_shards::ShardError,
+        source: Box<rpf_shards::ShardError>,
     },
     /// A dataset manifest could not be read.
     #[error(transparent)]
     Manifest(rpf_shards::ShardError),
-    /// The dataset's images do not have the model's resolution.
+    /// The dataset's images do not have the model's size.
     #[error(
-        "dataset {dataset} has {got_w}x{got_h} images but the model takes {want_w}x{want_h} \
-         (set model.image_width and model.image_height to the dataset's camera): {}",
+        "dataset {dataset}: {source} (set model.image_width and model.image_height to the \
+         dataset's camera): {}",
         path.display()
     )]
     Resolution {
         /// Dataset name.
         dataset: String,
-        /// Width of the dataset's images.
-        got_w: usize,
-        /// Height of the dataset's images.
-        got_h: usize,
-        /// Width the model takes.
-        want_w: usize,
-        /// Height the model takes.
-        want_h: usize,
+        /// The model's size and the dataset's.
+        #[source]
+        source: rpf_core::SizeMismatch,
         /// The dataset manifest (or shard) concerned.
         path: PathBuf,
     },
@@ -100,26 +111,20 @@ pub enum TrainError {
     Reader(String),
 }
 
-impl From<rpf_core::fsio::FsError> for TrainError {
-    fn from(e: rpf_core::fsio::FsError) -> Self {
-        match e {
-            rpf_core::fsio::FsError::Io(e) => TrainError::Io(e),
-            rpf_core::fsio::FsError::HashMismatch {
-                path,
-                expected,
-                found,
-            } => TrainError::Invalid {
-                what: "file",
-                message: format!("content hash {found} differs from the recorded {expected}"),
-                path,
-            },
-        }
-    }
-}
-
 pub(crate) fn io_err<'a>(
     op: &'static str,
     path: &'a std::path::Path,
 ) -> impl FnOnce(std::io::Error) -> TrainError + 'a {
     move |source| TrainError::Io(rpf_core::fsio::io_error(op, path)(source))
+}
+
+pub(crate) fn serialise_err<'a>(
+    what: &'static str,
+    path: &'a std::path::Path,
+) -> impl FnOnce(serde_json::Error) -> TrainError + 'a {
+    move |e| TrainError::Serialise {
+        what,
+        message: e.to_string(),
+        path: path.to_path_buf(),
+    }
 }

@@ -7,7 +7,9 @@
 //!   recorded with the run.
 //! - [`train`] runs (or, with [`Mode::Resume`], continues) a run in a run
 //!   directory and reports [`Event`]s (steps, validations, checkpoints) to
-//!   a callback, which the `rpf` binary turns into a progress bar.
+//!   a callback, which the `rpf` binary turns into a progress bar; a
+//!   [`Stop`] request (e.g. a [`SignalFlag`] set by SIGINT or SIGTERM)
+//!   ends it early with a checkpoint, and its report says so.
 //! - [`data`] is the streaming input: a seeded, resumable order of shard
 //!   windows, read in a background thread with bounded prefetch.
 //!
@@ -50,8 +52,10 @@ pub mod data;
 pub mod error;
 pub mod metrics;
 pub mod run;
+pub mod stop;
 pub mod validate;
 
 pub use config::TrainConfig;
 pub use error::TrainError;
 pub use run::{Event, Mode, RunRecord, TrainReport, train};
+pub use stop::{SignalFlag, Stop};

@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::error::{TrainError, io_err};
+use crate::error::{TrainError, io_err, serialise_err};
 
 /// Name of the per-step metrics file.
 pub const METRICS_FILE: &str = "metrics.jsonl";
@@ -142,7 +142,8 @@ impl Jsonl {
 
     /// Append one record and flush it to the operating system.
     pub fn append<T: Serialize>(&mut self, record: &T) -> Result<(), TrainError> {
-        let mut line = serde_json::to_vec(record).unwrap_or_default();
+        let mut line =
+            serde_json::to_vec(record).map_err(serialise_err("a metrics record", &self.path))?;
         line.push(b'\n');
         self.file
             .write_all(&line)

@@ -1,30 +1,32 @@
-//! A training run: set up or resume the run directory, stream batches,
-//! step Adam, log, validate, checkpoint.
+//! A training run: open (set up or resume) the run directory, then step,
+//! log, validate and checkpoint until the run's last step.
+//!
+//! - `open`: the config and inputs checked, the run directory created or
+//!   checked against its record, the model, optimizer and training state
+//!   restored;
+//! - `step`: one optimisation step;
+//! - `validation`: one validation, keeping the best model;
+//! - [`checkpoint`]: the checkpoint format, written after steps here.
 
-use std::collections::BTreeMap;
+mod open;
+mod step;
+mod validation;
+
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::Instant;
 
-use rpf_core::{ContentHash, fsio};
-use rpf_eval::manifest::EvalManifest;
-use rpf_model::burn::grad_clipping::GradientClippingConfig;
+use rpf_core::ContentHash;
+use rpf_model::RpfModel;
 use rpf_model::burn::module::Module;
-use rpf_model::burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
+use rpf_model::burn::optim::ModuleOptimizer;
 use rpf_model::burn::tensor::Device;
-use rpf_model::{ModelCard, RpfModel};
-use rpf_scenes::{Camera, Scene};
-use rpf_shards::{DatasetManifest, EpisodeRecord};
 use serde::{Deserialize, Serialize};
 
 use crate::checkpoint::{self, Best, TrainState};
-use crate::config::{Keep, TrainConfig};
-use crate::data::{
-    Cursor, DataOrder, DatasetSource, EpisodeStream, make_batch, progress_targets, read_shard,
-};
-use crate::error::{TrainError, io_err};
+use crate::config::TrainConfig;
+use crate::data::{Cursor, DataOrder, DatasetSource, EpisodeStream};
+use crate::error::TrainError;
 use crate::metrics::{Jsonl, METRICS_FILE, StepRecord, VAL_FILE, ValRecord};
-use crate::validate::{self, host, pointer_lag, scalar};
+use crate::stop::Stop;
 
 /// The resolved config in a run directory.
 pub const CONFIG_FILE: &str = "config.toml";
@@ -132,8 +134,12 @@ pub struct TrainReport {
     pub step: u64,
     /// Steps of the run.
     pub total: u64,
-    /// Stopped by the stop flag before the end.
+    /// Stopped by the stop request before the end (a checkpoint holds
+    /// the state to resume from).
     pub interrupted: bool,
+    /// The signal that stopped it (its number: 2 for SIGINT, 15 for
+    /// SIGTERM), when a signal did.
+    pub signal: Option<i32>,
     /// Loss of the last step.
     pub last_loss: Option<f64>,
     /// Best validation.
@@ -150,155 +156,66 @@ fn invalid(what: &'static str, path: &Path, message: String) -> TrainError {
     }
 }
 
-fn read_run(path: &Path) -> Result<RunRecord, TrainError> {
-    let bytes = fsio::read(path)?;
-    serde_json::from_slice(&bytes).map_err(|e| invalid("run record", path, e.to_string()))
-}
-
 /// Read a run directory's resolved config (`RUN_DIR/config.toml`), e.g.
 /// to resume it.
 pub fn run_config(run_dir: &Path) -> Result<TrainConfig, TrainError> {
     TrainConfig::read(&run_dir.join(CONFIG_FILE), &[])
 }
 
-fn dataset_ref(path: &Path, m: &DatasetManifest) -> DatasetRef {
-    DatasetRef {
-        manifest: path.to_path_buf(),
-        name: m.name.clone(),
-        hash: m.hash(),
-        shards: m.shards.len(),
-        episodes: m.rows(),
-    }
+/// How far a run has come: what its report, checkpoints and errors say.
+#[derive(Clone, Debug, Default)]
+struct Progress {
+    /// Optimizer steps done.
+    step: u64,
+    /// Best validation so far.
+    best: Option<Best>,
+    /// Loss of the last step.
+    last_loss: Option<f64>,
+    /// The last finite loss and its step.
+    last_finite: Option<(u64, f64)>,
+    /// Step of the last checkpoint on disk.
+    last_checkpoint: Option<u64>,
+    /// Whether this process wrote `RUN_DIR/model`.
+    wrote_model: bool,
 }
 
-/// The camera a dataset was made with (from the datagen config recorded
-/// in its manifest), if recorded.
-fn dataset_camera(m: &DatasetManifest) -> Option<Camera> {
-    m.config
-        .get("camera")
-        .and_then(|c| serde_json::from_value(c.clone()).ok())
-}
-
-fn check_camera(
-    m: &DatasetManifest,
-    path: &Path,
-    image: (usize, usize),
-) -> Result<Option<Camera>, TrainError> {
-    let cam = dataset_camera(m);
-    if let Some(c) = &cam {
-        let (h, w) = (c.height as usize, c.width as usize);
-        if (h, w) != image {
-            return Err(TrainError::Resolution {
-                dataset: m.name.clone(),
-                got_w: w,
-                got_h: h,
-                want_w: image.1,
-                want_h: image.0,
-                path: path.to_path_buf(),
-            });
+impl Progress {
+    /// The progress a checkpoint's state records.
+    fn resumed(s: &TrainState) -> Self {
+        Self {
+            step: s.step,
+            best: s.best,
+            last_loss: Some(s.last_loss),
+            last_finite: Some((s.step, s.last_loss)),
+            last_checkpoint: Some(s.step),
+            wrote_model: false,
         }
     }
-    Ok(cam)
-}
 
-fn read_manifest(path: &Path) -> Result<DatasetManifest, TrainError> {
-    DatasetManifest::read(path).map_err(TrainError::Manifest)
-}
+    /// After a step (its loss is finite).
+    fn stepped(&mut self, r: &StepRecord) {
+        self.step = r.step;
+        self.last_loss = Some(r.loss);
+        self.last_finite = Some((r.step, r.loss));
+    }
 
-/// The first `n` episodes of a manifest, in manifest order.
-fn first_episodes(
-    m: &DatasetManifest,
-    datasets: &Path,
-    image: (usize, usize),
-    n: usize,
-) -> Result<Vec<EpisodeRecord>, TrainError> {
-    let source = DatasetSource::new(m, datasets, image);
-    let never = AtomicBool::new(false);
-    let mut out = Vec::new();
-    for e in &m.shards {
-        if out.len() >= n {
-            break;
+    /// The report of a run of `total` steps in `out` that stops here.
+    fn report(&self, out: &Path, total: u64, stopped_by: Option<&dyn Stop>) -> TrainReport {
+        let model_dir = out.join(MODEL_DIR);
+        TrainReport {
+            step: self.step,
+            total,
+            interrupted: stopped_by.is_some(),
+            signal: stopped_by.and_then(|s| s.signal()),
+            last_loss: self.last_loss,
+            best: self.best,
+            model_dir: model_dir.is_dir().then_some(model_dir),
         }
-        let mut eps = read_shard(&source.dir, &source.name, e, image, &never)?;
-        eps.truncate(n - out.len());
-        out.extend(eps);
     }
-    Ok(out)
 }
 
-fn optimizer(cfg: &TrainConfig) -> ModuleOptimizer {
-    let o = &cfg.optim;
-    let mut a = AdamConfig::new()
-        .with_beta_1(o.beta_1 as f32)
-        .with_beta_2(o.beta_2 as f32)
-        .with_epsilon(o.epsilon as f32);
-    if o.grad_clip_norm > 0.0 {
-        a = a.with_grad_clipping(Some(GradientClippingConfig::Norm(o.grad_clip_norm as f32)));
-    }
-    a.init()
-}
-
-fn load_init(
-    cfg: &TrainConfig,
-    dir: &Path,
-    device: &Device,
-) -> Result<(RpfModel, ModelCard), TrainError> {
-    let saved = |source| TrainError::SavedModel {
-        source,
-        path: dir.to_path_buf(),
-    };
-    let card = RpfModel::read_card(dir).map_err(saved)?;
-    let want = cfg.model_config();
-    if card.config.clone().with_seed(want.seed) != want {
-        return Err(invalid(
-            "initial model",
-            dir,
-            format!(
-                "it is a {} {} model at {}x{}, the config asks for {} {} at {}x{} (or other sizes differ)",
-                card.variant,
-                card.widths,
-                card.resolution[1],
-                card.resolution[0],
-                want.variant,
-                want.widths_label(),
-                want.image_width,
-                want.image_height
-            ),
-        ));
-    }
-    let model = RpfModel::load(dir, device).map_err(saved)?;
-    Ok((model, card))
-}
-
-/// Everything resolved before any file of the run is written.
-struct Inputs {
-    manifest: DatasetManifest,
-    camera: Option<Camera>,
-    val: Option<(PathBuf, DatasetManifest)>,
-    image: (usize, usize),
-}
-
-fn resolve_inputs(cfg: &TrainConfig) -> Result<Inputs, TrainError> {
-    let image = (cfg.model.config.image_height, cfg.model.config.image_width);
-    let manifest = read_manifest(&cfg.data.manifest)?;
-    let camera = check_camera(&manifest, &cfg.data.manifest, image)?;
-    let val = match &cfg.val.manifest {
-        Some(p) if cfg.val.every > 0 => {
-            let m = read_manifest(p)?;
-            check_camera(&m, p, image)?;
-            Some((p.clone(), m))
-        }
-        _ => None,
-    };
-    Ok(Inputs {
-        manifest,
-        camera,
-        val,
-        image,
-    })
-}
-
-fn write_model_dir(run_dir: &Path, model: &RpfModel) -> Result<PathBuf, TrainError> {
+/// Replace `RUN_DIR/model` with `model`.
+fn write_model_dir(run_dir: &Path, model: &RpfModel) -> Result<(), TrainError> {
     checkpoint::replace_dir(run_dir, MODEL_DIR, rpf_model::CARD_FILE, |tmp| {
         model
             .valid()
@@ -308,392 +225,139 @@ fn write_model_dir(run_dir: &Path, model: &RpfModel) -> Result<PathBuf, TrainErr
                 source,
                 path: tmp.to_path_buf(),
             })
-    })?;
-    Ok(run_dir.join(MODEL_DIR))
+    })
+}
+
+/// Refuse to go on with non-finite weights (nothing is written).
+fn check_weights(model: &RpfModel, progress: &Progress) -> Result<(), TrainError> {
+    if checkpoint::weights_finite(model) {
+        Ok(())
+    } else {
+        Err(TrainError::NonFiniteWeights {
+            step: progress.step,
+            checkpoint: progress.last_checkpoint,
+        })
+    }
+}
+
+/// What a checkpoint after a step needs besides the model and optimizer.
+struct CheckpointInputs<'a> {
+    record: &'a RunRecord,
+    order: &'a DataOrder,
+    cursor: Cursor,
+    last: &'a StepRecord,
+}
+
+/// Write a checkpoint after the step `c.last`.
+fn save_checkpoint(
+    out: &Path,
+    model: &RpfModel,
+    optim: &ModuleOptimizer,
+    progress: &mut Progress,
+    c: CheckpointInputs<'_>,
+) -> Result<(), TrainError> {
+    check_weights(model, progress)?;
+    let state = TrainState {
+        format: checkpoint::CHECKPOINT_FORMAT,
+        step: progress.step,
+        cursor: c.cursor,
+        rng: c
+            .order
+            .shuffle_stream(c.cursor.epoch, c.cursor.window)
+            .state(),
+        lr_step: progress.step,
+        lr: c.last.lr,
+        last_loss: c.last.loss,
+        best: progress.best,
+        config_hash: c.record.config_hash,
+        dataset_hash: c.record.dataset.hash,
+        weights_blake3: None,
+        optimizer_blake3: None,
+    };
+    checkpoint::write(out, model, optim, &state)?;
+    progress.last_checkpoint = Some(progress.step);
+    Ok(())
 }
 
 /// Train: a fresh run into `out`, or (`Mode::Resume`) the continuation of
 /// the run there from its newest checkpoint, which gives exactly the
-/// losses and weights of an uninterrupted run. Setting `stop` (e.g. from a
-/// signal handler) ends the run after the current step with a checkpoint.
+/// losses and weights of an uninterrupted run. A `stop` request (e.g. from
+/// a signal handler, see [`crate::stop::SignalFlag`]) ends the run after
+/// the current step with a checkpoint; the report then says it was
+/// interrupted, and by which signal.
 pub fn train(
     cfg: &TrainConfig,
     out: &Path,
     mode: Mode,
-    stop: &AtomicBool,
+    stop: &dyn Stop,
     on_event: &mut dyn FnMut(Event<'_>),
 ) -> Result<TrainReport, TrainError> {
-    cfg.check()
-        .map_err(|m| invalid("train config", &out.join(CONFIG_FILE), m))?;
     let device = Device::flex().autodiff();
-    let inputs = resolve_inputs(cfg)?;
-    let run_path = out.join(RUN_FILE);
-    let val_path = out.join(VAL_EPISODES_FILE);
-    let closed_loop_on = cfg.val.every > 0 && cfg.val.closed_loop_episodes > 0;
-
-    // The run directory: created, or checked against what it was made from.
-    let (record, val_manifest) = match mode {
-        Mode::Fresh => {
-            if run_path.exists() {
-                return Err(invalid(
-                    "run directory",
-                    &run_path,
-                    "it already holds a run: pass --resume to continue it, or choose another output directory".into(),
-                ));
-            }
-            let init = match &cfg.model.init {
-                Some(dir) => {
-                    let (_, card) = load_init(cfg, dir, &Device::flex())?;
-                    Some(InitRef {
-                        dir: dir.clone(),
-                        weights_blake3: card.weights_blake3,
-                    })
-                }
-                None => None,
-            };
-            std::fs::create_dir_all(out).map_err(io_err("creating run directory", out))?;
-            let val_manifest = if closed_loop_on {
-                let camera = inputs.camera.clone().unwrap_or(Camera {
-                    width: inputs.image.1 as u32,
-                    height: inputs.image.0 as u32,
-                    ..Camera::default()
-                });
-                let m = validate::freeze_closed_loop(
-                    cfg.val.closed_loop_episodes,
-                    cfg.val.closed_loop_houses,
-                    &cfg.val.scenes,
-                    &camera,
-                )?;
-                m.write(&val_path)?;
-                Some(m)
-            } else {
-                None
-            };
-            fsio::atomic_write(&out.join(CONFIG_FILE), cfg.to_toml().as_bytes())?;
-            let record = RunRecord {
-                format: RUN_FORMAT,
-                config_hash: cfg.hash(),
-                dataset: dataset_ref(&cfg.data.manifest, &inputs.manifest),
-                val_dataset: inputs.val.as_ref().map(|(p, m)| dataset_ref(p, m)),
-                val_episodes_hash: val_manifest.as_ref().map(|m| m.hash()),
-                init,
-                code_version: code_version(),
-                started_unix_s: std::time::SystemTime::now()
-                    .duration_since(std::time::UNIX_EPOCH)
-                    .map(|d| d.as_secs())
-                    .unwrap_or(0),
-            };
-            let mut json = serde_json::to_vec_pretty(&record).unwrap_or_default();
-            json.push(b'\n');
-            fsio::atomic_write(&run_path, &json)?;
-            (record, val_manifest)
-        }
-        Mode::Resume => {
-            if !run_path.is_file() {
-                return Err(invalid(
-                    "run directory",
-                    &run_path,
-                    "there is no run to resume (no run record)".into(),
-                ));
-            }
-            let record = read_run(&run_path)?;
-            if record.config_hash != cfg.hash() {
-                return Err(invalid(
-                    "train config",
-                    &out.join(CONFIG_FILE),
-                    format!(
-                        "the config resolves to hash {}, the run was started with {}; resume with the run's own config (leave out --config and --set)",
-                        cfg.hash().short(16),
-                        record.config_hash.short(16)
-                    ),
-                ));
-            }
-            if record.dataset.hash != inputs.manifest.hash() {
-                return Err(invalid(
-                    "dataset manifest",
-                    &cfg.data.manifest,
-                    format!(
-                        "it has hash {}, the run was started on {}; a changed dataset cannot be resumed exactly (start a new run with --init)",
-                        inputs.manifest.hash().short(16),
-                        record.dataset.hash.short(16)
-                    ),
-                ));
-            }
-            if let (Some(r), Some((p, m))) = (&record.val_dataset, &inputs.val)
-                && r.hash != m.hash()
-            {
-                return Err(invalid(
-                    "validation manifest",
-                    p,
-                    format!(
-                        "it has hash {}, the run was started with {}",
-                        m.hash().short(16),
-                        r.hash.short(16)
-                    ),
-                ));
-            }
-            let val_manifest = if closed_loop_on {
-                let m = EvalManifest::read(&val_path)?;
-                if Some(m.hash()) != record.val_episodes_hash {
-                    return Err(invalid(
-                        "closed-loop validation episodes",
-                        &val_path,
-                        "they differ from those the run was started with".into(),
-                    ));
-                }
-                Some(m)
-            } else {
-                None
-            };
-            (record, val_manifest)
-        }
-    };
-    let dataset_hash = record.dataset.hash;
-    let scenes: BTreeMap<String, Scene> = match &val_manifest {
-        Some(m) => rpf_eval::scenes::resolve_all(m, &cfg.val.scenes, &val_path)?,
-        None => BTreeMap::new(),
-    };
-    let val_episodes = match &inputs.val {
-        Some((_, m)) => first_episodes(m, &cfg.data.datasets, inputs.image, cfg.val.loss_episodes)?,
-        None => Vec::new(),
-    };
-
-    // Model, optimizer and state: from the checkpoint or fresh.
-    let found = match mode {
-        Mode::Resume => checkpoint::find(out),
-        Mode::Fresh => None,
-    };
-    let (mut model, mut optim, start) = match found {
-        Some(dir) => {
-            let l = checkpoint::read(&dir, &device, optimizer(cfg))?;
-            if l.state.config_hash != record.config_hash || l.state.dataset_hash != dataset_hash {
-                return Err(invalid(
-                    "checkpoint",
-                    &dir,
-                    "it was written by another run (config or dataset hash differs)".into(),
-                ));
-            }
-            (l.model, l.optimizer, Some(l.state))
-        }
-        None => {
-            let model = match &cfg.model.init {
-                Some(dir) => {
-                    let (m, card) = load_init(cfg, dir, &device)?;
-                    if record.init.as_ref().map(|i| i.weights_blake3) != Some(card.weights_blake3) {
-                        return Err(invalid(
-                            "initial model",
-                            dir,
-                            "its weights changed since the run was started".into(),
-                        ));
-                    }
-                    m
-                }
-                None => RpfModel::new(&cfg.model_config(), &device)?,
-            };
-            (model, optimizer(cfg), None)
-        }
-    };
-    let order = DataOrder::new(
-        cfg.seed,
-        inputs.manifest.shards.clone(),
-        cfg.data.window_shards,
-    );
+    let open::Opened {
+        record,
+        manifest,
+        image,
+        val,
+        mut model,
+        mut optim,
+        order,
+        start,
+    } = open::open(cfg, out, mode, &device)?;
     let cursor = start.as_ref().map(|s| s.cursor).unwrap_or_default();
-    if let Some(s) = &start {
-        let expected = order
-            .shuffle_stream(s.cursor.epoch, s.cursor.window)
-            .state();
-        if s.rng != expected {
-            return Err(invalid(
-                "checkpoint",
-                &out.join(checkpoint::CHECKPOINT_DIR),
-                "its data RNG state is not the one this build derives for its cursor (the data order changed)".into(),
-            ));
-        }
-    }
-    let mut step = start.as_ref().map_or(0, |s| s.step);
-    let mut best = start.as_ref().and_then(|s| s.best);
-    let mut last_loss = start.as_ref().map(|s| s.last_loss);
-    let mut last_finite = start.as_ref().map(|s| (s.step, s.last_loss));
-    let mut last_checkpoint = start.as_ref().map(|s| s.step);
-    let mut metrics = Jsonl::resume(&out.join(METRICS_FILE), step)?;
-    let mut val_log = Jsonl::resume(&out.join(VAL_FILE), step)?;
+    let mut progress = start
+        .as_ref()
+        .map_or_else(Progress::default, Progress::resumed);
+    let mut metrics = Jsonl::resume(&out.join(METRICS_FILE), progress.step)?;
+    let mut val_log = Jsonl::resume(&out.join(VAL_FILE), progress.step)?;
     let total = cfg.steps;
     on_event(Event::Start {
-        step,
+        step: progress.step,
         total,
         episodes_per_epoch: order.episodes_per_epoch(),
         resumed: start.is_some(),
     });
-    let model_dir = out.join(MODEL_DIR);
-    if step >= total {
-        return Ok(TrainReport {
-            step,
-            total,
-            interrupted: false,
-            last_loss,
-            best,
-            model_dir: model_dir.is_dir().then_some(model_dir),
-        });
+    if progress.step >= total {
+        return Ok(progress.report(out, total, None));
     }
 
-    let source = DatasetSource::new(&inputs.manifest, &cfg.data.datasets, inputs.image);
+    let source = DatasetSource::new(&manifest, &cfg.data.datasets, image);
     let mut stream = EpisodeStream::start(order.clone(), source, cursor)?;
-    let uses_pointer = cfg.model.config.variant.uses_pointer();
-    let mut wrote_model = false;
-    while step < total {
-        let t0 = Instant::now();
-        let records = stream.next_episodes(cfg.batch_size)?;
-        let next = step + 1;
-        let lr = cfg.optim.lr_at(next, total);
-        let batch = make_batch(&records)?;
-        let tensors = model.prepare(&batch)?;
-        let output = model.forward(&tensors);
-        let loss = model.loss(&output, &tensors)?;
-        let value = scalar(loss.loss.clone())?;
-        if !value.is_finite() {
-            return Err(TrainError::NonFinite {
-                step: next,
-                value,
-                last_finite,
-                checkpoint: last_checkpoint,
-            });
-        }
-        let mut objective = loss.loss.clone();
-        let (mut lag, mut err, mut pointer_loss) = (None, None, None);
-        if uses_pointer {
-            let eta = host(output.eta.clone())?;
-            let progress = progress_targets(&records, batch.steps);
-            let (l, e) = pointer_lag(&records, &progress, &eta, batch.steps);
-            (lag, err) = (Some(l), Some(e));
-            if cfg.optim.pointer_loss > 0.0 {
-                let p = model.pointer_loss(&output, &tensors, progress)?;
-                pointer_loss = Some(scalar(p.clone())?);
-                objective = objective + p * (cfg.optim.pointer_loss as f32);
-            }
-        }
-        let grads = GradientsParams::from_grads(objective.backward(), &model);
-        model = optim.step(lr, model, grads);
-        step = next;
-        last_loss = Some(value);
-        last_finite = Some((step, value));
-        let seconds = t0.elapsed().as_secs_f64();
-        let rec = StepRecord {
-            step,
-            epoch: stream.cursor().epoch,
-            loss: value,
-            accuracy: loss.accuracy,
-            pointer_lag: lag,
-            pointer_error: err,
-            pointer_loss,
-            lr,
-            episodes: records.len(),
-            counted_steps: loss.steps,
-            episodes_per_s: records.len() as f64 / seconds.max(1e-9),
-            seconds,
-        };
-        drop(records);
+    while progress.step < total {
+        let (updated, rec) = step::step(cfg, model, &mut optim, &mut stream, &progress)?;
+        model = updated;
+        progress.stepped(&rec);
         metrics.append(&rec)?;
         on_event(Event::Step(&rec));
 
-        let last = step == total;
-        let interrupted = stop.load(Ordering::Relaxed);
-        if cfg.val.every > 0 && (step.is_multiple_of(cfg.val.every) || last) {
-            let t0 = Instant::now();
-            let loss = if val_episodes.is_empty() {
-                None
-            } else {
-                Some(validate::loss_over(&model, &val_episodes, cfg.batch_size)?)
-            };
-            let closed = match &val_manifest {
-                Some(m) => Some(validate::closed_loop(&model, m, &scenes)?),
-                None => None,
-            };
-            let this = Best {
-                step,
-                success: closed.as_ref().map(|c| c.1),
-                val_loss: loss.map(|l| l.loss),
-            };
-            let is_best = cfg.val.keep == Keep::Last || best.is_none_or(|b| this.beats(&b));
-            if is_best && checkpoint::weights_finite(&model) {
-                write_model_dir(out, &model)?;
-                wrote_model = true;
-                best = Some(this);
-            }
-            let (closed_loop, success, spl) = match closed {
-                Some((per, s, p)) => (per, Some(s), Some(p)),
-                None => (Vec::new(), None, None),
-            };
-            let v = ValRecord {
-                step,
-                val_loss: loss.map(|l| l.loss),
-                val_accuracy: loss.map(|l| l.accuracy),
-                val_pointer_lag: loss.and_then(|l| l.pointer_lag),
-                val_episodes: loss.map_or(0, |l| l.episodes),
-                success,
-                spl,
-                closed_loop,
-                best: best.is_some_and(|b| b.step == step),
-                seconds: t0.elapsed().as_secs_f64(),
-            };
+        let last = progress.step == total;
+        let interrupted = stop.requested();
+        if cfg.val.every > 0 && (progress.step.is_multiple_of(cfg.val.every) || last) {
+            let v = validation::validate(cfg, out, &model, &val, &mut progress)?;
             val_log.append(&v)?;
             on_event(Event::Validation(&v));
         }
-        let due = cfg.checkpoint.every > 0 && step.is_multiple_of(cfg.checkpoint.every);
+        let due = cfg.checkpoint.every > 0 && progress.step.is_multiple_of(cfg.checkpoint.every);
         if due || last || interrupted {
-            if !checkpoint::weights_finite(&model) {
-                return Err(TrainError::NonFiniteWeights {
-                    step,
-                    checkpoint: last_checkpoint,
-                });
-            }
-            let cursor: Cursor = stream.cursor();
-            let state = TrainState {
-                format: checkpoint::CHECKPOINT_FORMAT,
-                step,
-                cursor,
-                rng: order.shuffle_stream(cursor.epoch, cursor.window).state(),
-                lr_step: step,
-                lr,
-                last_loss: value,
-                best,
-                config_hash: record.config_hash,
-                dataset_hash,
-                weights_blake3: checkpoint::UNSET,
-                optimizer_blake3: checkpoint::UNSET,
+            let inputs = CheckpointInputs {
+                record: &record,
+                order: &order,
+                cursor: stream.cursor(),
+                last: &rec,
             };
-            checkpoint::write(out, &model, &optim, &state)?;
-            last_checkpoint = Some(step);
-            on_event(Event::Checkpoint { step });
+            save_checkpoint(out, &model, &optim, &mut progress, inputs)?;
+            on_event(Event::Checkpoint {
+                step: progress.step,
+            });
         }
         if interrupted && !last {
-            return Ok(TrainReport {
-                step,
-                total,
-                interrupted: true,
-                last_loss,
-                best,
-                model_dir: model_dir.is_dir().then_some(model_dir),
-            });
+            return Ok(progress.report(out, total, Some(stop)));
         }
     }
     drop(stream);
     // Without validation the run's model is the final one.
-    if best.is_none() && !wrote_model {
-        if !checkpoint::weights_finite(&model) {
-            return Err(TrainError::NonFiniteWeights {
-                step,
-                checkpoint: last_checkpoint,
-            });
-        }
+    if progress.best.is_none() && !progress.wrote_model {
+        check_weights(&model, &progress)?;
         write_model_dir(out, &model)?;
     }
-    Ok(TrainReport {
-        step,
-        total,
-        interrupted: false,
-        last_loss,
-        best,
-        model_dir: Some(model_dir),
-    })
+    Ok(progress.report(out, total, None))
 }

@@ -1,0 +1,74 @@
+//! One optimisation step: the next batch, forward, the imitation loss (and
+//! the pointer loss when configured), backward, one Adam update.
+
+use std::time::Instant;
+
+use rpf_model::RpfModel;
+use rpf_model::burn::optim::{GradientsParams, ModuleOptimizer};
+
+use super::Progress;
+use crate::config::TrainConfig;
+use crate::data::{EpisodeStream, make_batch, progress_targets};
+use crate::error::TrainError;
+use crate::metrics::StepRecord;
+use crate::validate::{host, pointer_lag, scalar};
+
+/// Step `model` once after `progress.step` steps: returns the updated model
+/// and the step's record. A non-finite loss stops the run before the
+/// update.
+pub(super) fn step(
+    cfg: &TrainConfig,
+    model: RpfModel,
+    optim: &mut ModuleOptimizer,
+    stream: &mut EpisodeStream,
+    progress: &Progress,
+) -> Result<(RpfModel, StepRecord), TrainError> {
+    let t0 = Instant::now();
+    let records = stream.next_episodes(cfg.batch_size)?;
+    let step = progress.step + 1;
+    let lr = cfg.optim.lr_at(step, cfg.steps);
+    let batch = make_batch(&records)?;
+    let tensors = model.prepare(&batch)?;
+    let output = model.forward(&tensors);
+    let loss = model.loss(&output, &tensors)?;
+    let value = scalar(loss.loss.clone())?;
+    if !value.is_finite() {
+        return Err(TrainError::NonFinite {
+            step,
+            value,
+            last_finite: progress.last_finite,
+            checkpoint: progress.last_checkpoint,
+        });
+    }
+    let mut objective = loss.loss.clone();
+    let (mut lag, mut err, mut pointer_loss) = (None, None, None);
+    if cfg.model.config.variant.uses_pointer() {
+        let eta = host(output.eta.clone())?;
+        let progress = progress_targets(&records, batch.steps);
+        let (l, e) = pointer_lag(&records, &progress, &eta, batch.steps);
+        (lag, err) = (Some(l), Some(e));
+        if cfg.optim.pointer_loss > 0.0 {
+            let p = model.pointer_loss(&output, &tensors, progress)?;
+            pointer_loss = Some(scalar(p.clone())?);
+            objective = objective + p * (cfg.optim.pointer_loss as f32);
+        }
+    }
+    let grads = GradientsParams::from_grads(objective.backward(), &model);
+    let model = optim.step(lr, model, grads);
+    let seconds = t0.elapsed().as_secs_f64();
+    let record = StepRecord {
+        step,
+        epoch: stream.cursor().epoch,
+        loss: value,
+        accuracy: loss.accuracy,
+        pointer_lag: lag,
+        pointer_error: err,
+        pointer_loss,
+        lr,
+        episodes: records.len(),
+        counted_steps: loss.steps,
+        episodes_per_s: records.len() as f64 / seconds.max(1e-9),
+        seconds,
+    };
+    Ok((model, record))
+}
