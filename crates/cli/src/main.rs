@@ -8,6 +8,8 @@ mod eval_cmd;
 mod scenes_cmd;
 mod train_cmd;
 
+use std::process::ExitCode;
+
 use anyhow::Result;
 use clap::{Parser, Subcommand};
 
@@ -36,7 +38,9 @@ enum Command {
     Bench(scenes_cmd::BenchArgs),
 }
 
-fn main() -> Result<()> {
+/// Exit status: 0 on success, 1 on an error; `rpf train` stopped by a
+/// signal exits with 128 + its number (130 for SIGINT, 143 for SIGTERM).
+fn main() -> Result<ExitCode> {
     tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_env("RPF_LOG")
@@ -51,11 +55,12 @@ fn main() -> Result<()> {
             .build_global()
             .map_err(|e| anyhow::anyhow!("cannot start {n} worker threads: {e}"))?;
     }
+    let done = |r: Result<()>| r.map(|()| ExitCode::SUCCESS);
     match cli.command {
-        Command::Scenes(a) => scenes_cmd::run(a),
-        Command::Datagen(a) => datagen_cmd::run(a),
+        Command::Scenes(a) => done(scenes_cmd::run(a)),
+        Command::Datagen(a) => done(datagen_cmd::run(a)),
         Command::Train(a) => train_cmd::run(a),
-        Command::Eval(a) => eval_cmd::run(a),
-        Command::Bench(a) => scenes_cmd::bench(a),
+        Command::Eval(a) => done(eval_cmd::run(a)),
+        Command::Bench(a) => done(scenes_cmd::bench(a)),
     }
 }

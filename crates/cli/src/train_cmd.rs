@@ -1,6 +1,7 @@
 //! `rpf train`.
 
 use std::path::PathBuf;
+use std::process::ExitCode;
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 
@@ -8,11 +9,12 @@ use anyhow::{Context, Result, bail};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use rpf_train::run::{self, Event, Mode};
-use rpf_train::{TrainConfig, train};
+use rpf_train::{SignalFlag, TrainConfig, train};
 
 /// Train the RPF network on a dataset's shards, with validation and
 /// checkpoints; Ctrl-C or SIGTERM stops after the current step with a
-/// checkpoint, and `--resume` continues exactly.
+/// checkpoint and exits with status 130 or 143 (128 + the signal), and
+/// `--resume` continues exactly.
 #[derive(Debug, Args)]
 pub struct TrainArgs {
     /// Train config (configs/train/*.toml); with --resume the run's own
@@ -52,8 +54,36 @@ fn bar_for(step: u64, total: u64) -> ProgressBar {
     bar
 }
 
+/// The exit status of a command stopped by signal `signal`: 128 + its
+/// number, as a shell reports it (130 for SIGINT, 143 for SIGTERM).
+fn signal_status(signal: i32) -> u8 {
+    u8::try_from(128 + signal).unwrap_or(u8::MAX)
+}
+
+/// Stop after the current step on SIGINT or SIGTERM; a second one while
+/// the first is being handled terminates at once (with the same status).
+fn stop_on_signals() -> Result<SignalFlag> {
+    let stop = SignalFlag::new();
+    let stopping = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        let handler = "installing the signal handler";
+        signal_hook::flag::register_conditional_shutdown(
+            sig,
+            i32::from(signal_status(sig)),
+            stopping.clone(),
+        )
+        .context(handler)?;
+        signal_hook::flag::register(sig, stopping.clone()).context(handler)?;
+        let number = usize::try_from(sig).context(handler)?;
+        signal_hook::flag::register_usize(sig, stop.handle(), number).context(handler)?;
+    }
+    Ok(stop)
+}
+
+/// `rpf train`: exits 0 when the run is finished, 128 + the signal when a
+/// signal stopped it (its state saved for `--resume`).
 #[allow(clippy::print_stdout)]
-pub fn run(args: TrainArgs) -> Result<()> {
+pub fn run(args: TrainArgs) -> Result<ExitCode> {
     let mut overrides = args.set.clone();
     if let Some(v) = &args.variant {
         v.parse::<rpf_model::Variant>()?;
@@ -79,18 +109,12 @@ pub fn run(args: TrainArgs) -> Result<()> {
         Mode::Fresh
     };
 
-    let stop = Arc::new(AtomicBool::new(false));
-    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        // A second signal while the first is being handled terminates at once.
-        signal_hook::flag::register_conditional_shutdown(sig, 1, stop.clone())
-            .context("installing the signal handler")?;
-        signal_hook::flag::register(sig, stop.clone()).context("installing the signal handler")?;
-    }
+    let stop = stop_on_signals()?;
 
     let mut bar: Option<ProgressBar> = None;
     let mut smoothed: Option<f64> = None;
     let mut trained = 0u64;
-    let report = train(&cfg, &args.out, mode, &*stop, &mut |e| match e {
+    let report = train(&cfg, &args.out, mode, &stop, &mut |e| match e {
         Event::Start {
             step,
             total,
@@ -146,12 +170,17 @@ pub fn run(args: TrainArgs) -> Result<()> {
     }
     let report = report.with_context(|| format!("training into {}", args.out.display()))?;
     if report.interrupted {
-        println!(
-            "interrupted after step {} of {}; checkpoint written. Continue with: rpf train --out {} --resume",
+        let by = report
+            .signal
+            .map_or(String::new(), |s| format!(" by signal {s}"));
+        eprintln!(
+            "interrupted{by} after step {} of {}; checkpoint written. Continue with: rpf train --out {} --resume",
             report.step,
             report.total,
             args.out.display()
         );
+        // Not finished: a caller (e.g. make) must not go on to use the model.
+        return Ok(ExitCode::from(report.signal.map_or(1, signal_status)));
     } else if trained == 0 && report.step == report.total {
         println!(
             "{}: finished run ({} steps): skipped; model: {}",
@@ -173,5 +202,5 @@ pub fn run(args: TrainArgs) -> Result<()> {
                 .map_or("-".to_string(), |d| d.display().to_string())
         );
     }
-    Ok(())
+    Ok(ExitCode::SUCCESS)
 }
