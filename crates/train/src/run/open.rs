@@ -310,7 +310,9 @@ fn validation_sets(
     closed_loop: Option<EvalManifest>,
 ) -> Result<Validation, TrainError> {
     let scenes = match &closed_loop {
-        Some(m) => rpf_eval::resolve::resolve_all(m, &cfg.val.scenes, &out.join(VAL_EPISODES_FILE))?,
+        Some(m) => {
+            rpf_eval::resolve::resolve_all(m, &cfg.val.scenes, &out.join(VAL_EPISODES_FILE))?
+        }
         None => BTreeMap::new(),
     };
     let episodes = match &inputs.val {
