@@ -33,8 +33,8 @@ pub struct TrainArgs {
     set: Vec<String>,
     /// Model variant: rpf, no-visual-memory, no-recurrence,
     /// constant-increment, plain-gru, nearest-neighbour (sets model.variant).
-    #[arg(long)]
-    variant: Option<String>,
+    #[arg(long, value_parser = parse_variant)]
+    variant: Option<rpf_model::Variant>,
     /// Start from the weights of a saved model directory, e.g. a previous
     /// run's RUN_DIR/model for the next DAgger round (sets model.init).
     #[arg(long, value_name = "MODEL_DIR")]
@@ -85,9 +85,8 @@ fn stop_on_signals() -> Result<SignalFlag> {
 #[allow(clippy::print_stdout)]
 pub fn run(args: TrainArgs) -> Result<ExitCode> {
     let mut overrides = args.set.clone();
-    if let Some(v) = &args.variant {
-        v.parse::<rpf_model::Variant>()?;
-        overrides.push(format!("model.variant=\"{v}\""));
+    if let Some(v) = args.variant {
+        overrides.push(format!("model.variant=\"{}\"", v.name()));
     }
     if let Some(d) = &args.init {
         overrides.push(format!("model.init=\"{}\"", d.display()));
@@ -203,4 +202,8 @@ pub fn run(args: TrainArgs) -> Result<ExitCode> {
         );
     }
     Ok(ExitCode::SUCCESS)
+}
+
+fn parse_variant(s: &str) -> Result<rpf_model::Variant, String> {
+    s.parse().map_err(|e: rpf_model::ModelError| e.to_string())
 }

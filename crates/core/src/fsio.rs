@@ -51,15 +51,13 @@ fn io_err<'a>(op: &'static str, path: &'a Path) -> impl FnOnce(io::Error) -> FsE
     move |source| FsError::Io(io_error(op, path)(source))
 }
 
-/// A temporary path beside `path`, unique to this process and call.
-fn temp_path(path: &Path) -> PathBuf {
+/// A temporary path beside `path` (whose file name is `name`), unique to
+/// this process and call.
+fn temp_path(path: &Path, name: &std::ffi::OsStr) -> PathBuf {
     use std::sync::atomic::{AtomicU64, Ordering};
     static COUNTER: AtomicU64 = AtomicU64::new(0);
     let n = COUNTER.fetch_add(1, Ordering::Relaxed);
-    let name = path
-        .file_name()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_default();
+    let name = name.to_string_lossy();
     path.with_file_name(format!(".{name}.tmp-{}-{n}", std::process::id()))
 }
 
@@ -76,12 +74,19 @@ pub fn atomic_write_with(
     path: &Path,
     write: impl FnOnce(&mut File) -> io::Result<()>,
 ) -> Result<(), FsError> {
+    let Some(name) = path.file_name() else {
+        return Err(FsError::Io(IoError {
+            op: "writing atomically",
+            path: path.to_path_buf(),
+            source: io::Error::new(io::ErrorKind::InvalidInput, "the path names no file"),
+        }));
+    };
     if let Some(parent) = path.parent()
         && !parent.as_os_str().is_empty()
     {
         fs::create_dir_all(parent).map_err(io_err("creating directory", parent))?;
     }
-    let tmp = temp_path(path);
+    let tmp = temp_path(path, name);
     let result = (|| {
         let mut f = File::create(&tmp).map_err(io_err("creating temporary file", &tmp))?;
         write(&mut f).map_err(io_err("writing", &tmp))?;
@@ -133,6 +138,13 @@ pub fn hash_file(path: &Path) -> Result<ContentHash, FsError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_path_without_a_file_name_is_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let e = atomic_write(&dir.path().join(".."), b"x").unwrap_err();
+        assert!(e.to_string().contains("names no file"), "{e}");
+    }
 
     #[test]
     fn atomic_write_replaces_and_leaves_no_temp() {

@@ -105,6 +105,17 @@ pub struct EvalManifest {
 }
 
 impl EvalManifest {
+    /// Episode `index`, or an error naming the manifest and its size.
+    pub fn episode(&self, index: usize) -> Result<&EvalEpisode, crate::error::EvalError> {
+        self.episodes
+            .get(index)
+            .ok_or_else(|| crate::error::EvalError::NoSuchEpisode {
+                index,
+                len: self.episodes.len(),
+                manifest: self.name.clone(),
+            })
+    }
+
     /// Canonical JSON with a trailing newline: the header fields pretty,
     /// then one compact line per episode (small, readable and diffable).
     pub fn to_json(&self) -> Vec<u8> {

@@ -345,14 +345,7 @@ pub fn noisy_rollouts(
     policy: &dyn Policy,
     n: usize,
 ) -> Result<Vec<Vec<Pose>>, EvalError> {
-    let e = m
-        .episodes
-        .get(index)
-        .ok_or_else(|| EvalError::NoSuchEpisode {
-            index,
-            len: m.episodes.len(),
-            manifest: m.name.clone(),
-        })?;
+    let e = m.episode(index)?;
     let one = EvalManifest {
         episodes: vec![e.clone()],
         ..m.clone()

@@ -2,7 +2,7 @@
 
 use burn::optim::{AdamConfig, ModuleOptimizer};
 
-/// The optimizer of DESIGN section 6: Adam with PyTorch's default betas and
+/// The optimizer of docs/DESIGN.md section 6: Adam with PyTorch's default betas and
 /// epsilon (use a learning rate of 1e-4 as the authors did). The trainer
 /// (`rpf-train`) builds its own from the run's config; this one serves
 /// benchmarks, tests and reading checkpoints back.

@@ -589,16 +589,14 @@ impl ShardReader {
         let builder = ParquetRecordBatchReaderBuilder::try_new(file).map_err(parquet_err(path))?;
         let md = builder.metadata().clone();
         // Parquet's key-value metadata and each of its values are optional;
-        // absent reads as none (the schema check below then refuses the file).
+        // an absent one is no entry (the schema check below then refuses the file).
         let metadata: Vec<(String, String)> = md
             .file_metadata()
             .key_value_metadata()
-            .map(|kv| {
-                kv.iter()
-                    .map(|k| (k.key.clone(), k.value.clone().unwrap_or_default()))
-                    .collect()
-            })
-            .unwrap_or_default();
+            .into_iter()
+            .flatten()
+            .filter_map(|k| Some((k.key.clone(), k.value.clone()?)))
+            .collect();
         let version = metadata
             .iter()
             .find(|(k, _)| k == meta_keys::SCHEMA)

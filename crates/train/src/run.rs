@@ -303,7 +303,11 @@ pub fn train(
         order,
         start,
     } = open::open(cfg, out, mode, &device)?;
-    let cursor = start.as_ref().map(|s| s.cursor).unwrap_or_default();
+    let cursor = match &start {
+        Some(s) => s.cursor,
+        // A fresh run starts at the beginning of its first epoch.
+        None => Default::default(),
+    };
     let mut progress = start
         .as_ref()
         .map_or_else(Progress::default, Progress::resumed);

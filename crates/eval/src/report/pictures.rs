@@ -33,14 +33,7 @@ pub fn trajectories(
     n: usize,
     px: u32,
 ) -> Result<image::RgbImage, EvalError> {
-    let e = m
-        .episodes
-        .get(index)
-        .ok_or_else(|| EvalError::NoSuchEpisode {
-            index,
-            len: m.episodes.len(),
-            manifest: m.name.clone(),
-        })?;
+    let e = m.episode(index)?;
     let mut runs = Vec::new();
     for p in policies {
         if p.supports(&e.episode) {
