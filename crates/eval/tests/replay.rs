@@ -298,3 +298,28 @@ fn a_failing_controller_stops_the_run_naming_the_episode() {
         "{text}"
     );
 }
+
+#[test]
+fn the_pointer_clamp_is_part_of_a_policy_key_only_when_set() {
+    use rpf_model::burn::tensor::Device;
+    use rpf_model::{ModelConfig, RpfModel};
+    let base = ModelConfig {
+        conv_widths: vec![4, 8, 8, 8, 8],
+        ..ModelConfig::default()
+    };
+    let clamped = ModelConfig {
+        clamp_pointer: true,
+        ..base.clone()
+    };
+    let policy = |c: &ModelConfig| {
+        rpf_eval::RpfPolicy::from_model(RpfModel::new(c, &Device::flex()).unwrap()).unwrap()
+    };
+    let (a, b) = (policy(&base), policy(&clamped));
+    // Same seed, same weights: only the option tells the two apart.
+    assert_eq!(a.weights_hash(), b.weights_hash());
+    assert!(a.key().get("clamp_pointer").is_none());
+    assert!(a.shard_key().get("clamp_pointer").is_none());
+    assert_eq!(b.key()["clamp_pointer"], serde_json::json!(true));
+    assert_eq!(b.shard_key()["clamp_pointer"], serde_json::json!(true));
+    assert_ne!(a.key(), b.key());
+}

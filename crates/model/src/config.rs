@@ -146,6 +146,17 @@ pub struct ModelConfig {
     /// leaves it out: the run's root seed seeds the model).
     #[serde(default)]
     pub seed: u64,
+    /// Keep the pointer eta within the memory: after each step eta is at
+    /// most the last valid memory index J - 1, so the read-out never fades
+    /// out past the end of the memory. Off by default, and left out of the
+    /// serialised config when off, so that models and configs made before
+    /// the option keep their bytes and hashes.
+    #[serde(default, skip_serializing_if = "is_false")]
+    pub clamp_pointer: bool,
+}
+
+fn is_false(b: &bool) -> bool {
+    !*b
 }
 
 impl Default for ModelConfig {
@@ -163,6 +174,7 @@ impl Default for ModelConfig {
             mlp_hidden: 128,
             gru_hidden: 128,
             seed: 0,
+            clamp_pointer: false,
         }
     }
 }

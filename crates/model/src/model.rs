@@ -560,7 +560,14 @@ impl RpfModel {
             Tensor::zeros([b, 1], &eta.device())
         };
         if v.uses_pointer() {
-            state.eta = eta.clone() + increment.clone();
+            let next = eta.clone() + increment.clone();
+            state.eta = if self.config.clamp_pointer {
+                // The last valid memory index of each episode.
+                let last = memory.mask.clone().sum_dim(1) - 1.0;
+                next.min_pair(last)
+            } else {
+                next
+            };
         }
         (logits, eta, increment)
     }

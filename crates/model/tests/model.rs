@@ -22,6 +22,7 @@ fn tiny(variant: Variant) -> ModelConfig {
         mlp_hidden: 24,
         gru_hidden: 20,
         seed: 7,
+        clamp_pointer: false,
     }
 }
 
@@ -456,4 +457,78 @@ fn phi_of_a_chunked_stack_equals_phi_of_each_image() {
         let one = host(model.phi().forward(x.clone().narrow(0, i, 1)));
         assert_close(&all[i * 16..(i + 1) * 16], &one, 1e-5, "phi");
     }
+}
+
+#[test]
+fn a_clamped_pointer_stays_within_the_memory_step_wise_and_batched() {
+    // Full memories of J = 6 and T = 8 steps: an unclamped pointer of
+    // constant increment reaches 7, past the last memory index 5.
+    let batch = synthetic_batch(&SyntheticSpec {
+        references: 2,
+        seed: 9,
+        ..SyntheticSpec::new(16, 16, 3, 6, 8)
+    })
+    .unwrap();
+    let (b, t) = (3, 8);
+    let free = RpfModel::new(&tiny(Variant::ConstantIncrement), &plain()).unwrap();
+    let eta = host(free.forward(&free.prepare(&batch).unwrap()).eta);
+    assert_eq!(
+        eta[t - 1],
+        7.0,
+        "without the clamp the pointer leaves the memory"
+    );
+    for v in [Variant::ConstantIncrement, Variant::Rpf] {
+        let config = ModelConfig {
+            clamp_pointer: true,
+            ..tiny(v)
+        };
+        let model = RpfModel::new(&config, &plain()).unwrap();
+        let eta = host(model.forward(&model.prepare(&batch).unwrap()).eta);
+        assert!(eta.iter().all(|&e| e <= 5.0), "{v}: {eta:?}");
+        if v == Variant::ConstantIncrement {
+            for e in 0..b {
+                for s in 0..t {
+                    assert_eq!(eta[e * t + s], (s as f32).min(5.0));
+                }
+            }
+        }
+        // The step-wise controller reads the same pointer.
+        let il = 16 * 16 * 3;
+        let mut ctl = model.controller(&batch.memory).unwrap();
+        for s in 0..t {
+            let mut obs = Vec::with_capacity(b * il);
+            for e in 0..b {
+                let o = (e * t + s) * il;
+                obs.extend_from_slice(&batch.observations[o..o + il]);
+            }
+            let step = ctl.step(&obs).unwrap();
+            for e in 0..b {
+                assert_close(
+                    &step.eta[e..=e],
+                    &eta[e * t + s..=e * t + s],
+                    1e-4,
+                    v.name(),
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn the_pointer_clamp_is_left_out_of_configs_that_do_not_use_it() {
+    let off = serde_json::to_value(tiny(Variant::Rpf)).unwrap();
+    assert!(
+        off.get("clamp_pointer").is_none(),
+        "older configs keep their bytes"
+    );
+    let on = ModelConfig {
+        clamp_pointer: true,
+        ..tiny(Variant::Rpf)
+    };
+    let v = serde_json::to_value(&on).unwrap();
+    assert_eq!(v["clamp_pointer"], serde_json::json!(true));
+    let back: ModelConfig = serde_json::from_value(v).unwrap();
+    assert_eq!(back, on);
+    let old: ModelConfig = serde_json::from_value(off).unwrap();
+    assert!(!old.clamp_pointer);
 }

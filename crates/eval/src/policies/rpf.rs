@@ -67,6 +67,15 @@ impl RpfPolicy {
         ImageSize::new(w as u32, h as u32)
     }
 
+    /// A key with the model options that change behaviour for the same
+    /// weights (only when set, so older keys stay as they were).
+    fn with_options(&self, mut key: serde_json::Value) -> serde_json::Value {
+        if self.model.config().clamp_pointer {
+            key["clamp_pointer"] = serde_json::Value::Bool(true);
+        }
+        key
+    }
+
     fn error(&self, e: impl Into<Box<dyn std::error::Error + Send + Sync>>) -> PolicyError {
         PolicyError::new(self.name(), e)
     }
@@ -109,19 +118,19 @@ impl Policy for RpfPolicy {
     }
 
     fn key(&self) -> serde_json::Value {
-        serde_json::json!({
+        self.with_options(serde_json::json!({
             "policy": "rpf",
             "variant": self.card.variant,
             "weights_blake3": self.card.weights_blake3,
-        })
+        }))
     }
 
     /// The form DAgger datasets were keyed with since their first round.
     fn shard_key(&self) -> serde_json::Value {
-        serde_json::json!({
+        self.with_options(serde_json::json!({
             "checkpoint": self.card.weights_blake3,
             "variant": self.card.variant,
-        })
+        }))
     }
 
     fn begin<'a>(&'a self, ctx: &EpisodeContext<'a>) -> Result<Box<dyn Actor + 'a>, PolicyError> {
