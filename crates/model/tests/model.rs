@@ -260,6 +260,18 @@ fn overfits_a_handful_of_episodes() {
     assert!(last < 0.1 * first, "loss {first} -> {last}");
 }
 
+/// The `b` episodes' observations at step `s` of `t`, as one controller
+/// input.
+fn observations_at(batch: &EpisodeBatch, b: usize, t: usize, s: usize) -> Vec<u8> {
+    let il = batch.memory.height * batch.memory.width * 3;
+    let mut obs = Vec::with_capacity(b * il);
+    for e in 0..b {
+        let o = (e * t + s) * il;
+        obs.extend_from_slice(&batch.observations[o..o + il]);
+    }
+    obs
+}
+
 fn assert_close(a: &[f32], b: &[f32], tol: f32, what: &str) {
     assert_eq!(a.len(), b.len(), "{what}");
     for (i, (x, y)) in a.iter().zip(b).enumerate() {
@@ -281,7 +293,6 @@ fn step_wise_equals_batched() {
     })
     .unwrap();
     let (b, t) = (4, 7);
-    let il = 16 * 16 * 3;
     for v in Variant::ALL {
         let model = RpfModel::new(&tiny(v), &plain()).unwrap();
         let out = model.forward(&model.prepare(&batch).unwrap());
@@ -290,11 +301,7 @@ fn step_wise_equals_batched() {
         let inc = host(out.increments);
         let mut ctl = model.controller(&batch.memory).unwrap();
         for s in 0..t {
-            let mut obs = Vec::with_capacity(b * il);
-            for e in 0..b {
-                let o = (e * t + s) * il;
-                obs.extend_from_slice(&batch.observations[o..o + il]);
-            }
+            let obs = observations_at(&batch, b, t, s);
             let step = ctl.step(&obs).unwrap();
             assert_eq!(step.len(), b);
             for e in 0..b {
@@ -493,14 +500,9 @@ fn a_clamped_pointer_stays_within_the_memory_step_wise_and_batched() {
             }
         }
         // The step-wise controller reads the same pointer.
-        let il = 16 * 16 * 3;
         let mut ctl = model.controller(&batch.memory).unwrap();
         for s in 0..t {
-            let mut obs = Vec::with_capacity(b * il);
-            for e in 0..b {
-                let o = (e * t + s) * il;
-                obs.extend_from_slice(&batch.observations[o..o + il]);
-            }
+            let obs = observations_at(&batch, b, t, s);
             let step = ctl.step(&obs).unwrap();
             for e in 0..b {
                 assert_close(
