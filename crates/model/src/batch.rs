@@ -396,10 +396,10 @@ fn pixel_table() -> [f32; 256] {
     t
 }
 
-/// Packs selected HWC u8 images into one NCHW f32 buffer in a single pass.
+/// Packs selected HWC u8 images into one NHWC f32 buffer in a single pass.
 pub(crate) struct ImagePacker {
     table: [f32; 256],
-    plane: usize,
+    image_len: usize,
     data: Vec<f32>,
     count: usize,
 }
@@ -408,7 +408,7 @@ impl ImagePacker {
     pub(crate) fn new(height: usize, width: usize, capacity: usize) -> Self {
         Self {
             table: pixel_table(),
-            plane: height * width,
+            image_len: height * width * 3,
             data: Vec::with_capacity(capacity * 3 * height * width),
             count: 0,
         }
@@ -416,16 +416,9 @@ impl ImagePacker {
 
     /// Append one HWC image; returns its row.
     pub(crate) fn push(&mut self, hwc: &[u8]) -> usize {
-        let p = self.plane;
-        let start = self.data.len();
-        self.data.resize(start + 3 * p, 0.0);
-        let (r, rest) = self.data[start..].split_at_mut(p);
-        let (g, b) = rest.split_at_mut(p);
-        for (i, px) in hwc.chunks_exact(3).enumerate() {
-            r[i] = self.table[usize::from(px[0])];
-            g[i] = self.table[usize::from(px[1])];
-            b[i] = self.table[usize::from(px[2])];
-        }
+        debug_assert_eq!(hwc.len(), self.image_len);
+        self.data
+            .extend(hwc.iter().map(|&v| self.table[usize::from(v)]));
         self.count += 1;
         self.count - 1
     }
@@ -435,10 +428,10 @@ impl ImagePacker {
         self.count
     }
 
-    /// The `[N, 3, H, W]` tensor of the packed images, None if empty.
+    /// The `[N, H, W, 3]` tensor of the packed images, None if empty.
     pub(crate) fn finish(self, height: usize, width: usize, device: &Device) -> Option<Tensor<4>> {
         let n = self.count;
-        (n > 0).then(|| float_tensor(self.data, [n, 3, height, width], device))
+        (n > 0).then(|| float_tensor(self.data, [n, height, width, 3], device))
     }
 }
 
@@ -476,7 +469,7 @@ pub(crate) struct MemoryTensors {
 /// A batch converted to device tensors, ready for [`crate::RpfModel::forward`].
 #[derive(Clone, Debug)]
 pub struct BatchTensors {
-    /// `[N, 3, H, W]`: the valid reference images, then the valid
+    /// `[N, H, W, 3]`: the valid reference images, then the valid
     /// observations (padding is never encoded). `None` if there are none.
     pub(crate) images: Option<Tensor<4>>,
     /// N, the number of rows of `images`; row N of the feature table is zeros.
@@ -716,7 +709,7 @@ pub(crate) fn batch_tensors(
     })
 }
 
-/// Convert observations of one step (`[B, H, W, 3]`) to `[B, 3, H, W]`.
+/// Convert observations of one step (`[B, H, W, 3]`) to f32 `[B, H, W, 3]`.
 pub(crate) fn observation_tensor(
     observations: &[u8],
     batch: usize,
@@ -736,5 +729,5 @@ pub(crate) fn observation_tensor(
     for img in observations.chunks_exact(il) {
         packer.push(img);
     }
-    Ok(float_tensor(packer.data, [batch, 3, height, width], device))
+    Ok(float_tensor(packer.data, [batch, height, width, 3], device))
 }

@@ -24,6 +24,7 @@ mod bench;
 mod config;
 mod error;
 mod init;
+pub mod kernels;
 mod model;
 mod step;
 mod store;

@@ -11,21 +11,26 @@ use burn::tensor::{Device, Tensor, TensorData};
 
 use crate::batch::{BatchTensors, MemoryTensors, NUM_ACTIONS};
 use crate::init::{Gain, Init};
+use crate::kernels;
 use crate::{EpisodeBatch, ModelConfig, ModelError, Variant};
 
 /// Large negative logit used to mask entries out of a softmax.
 const MASKED: f32 = 1.0e4;
 
-/// phi runs its convolutions over chunks of images whose first-layer output
-/// is at most this many bytes. On CPU this keeps every temporary of the conv
-/// kernels small enough for the allocator to recycle (big buffers are fresh
-/// `mmap`s that cost a page fault per 4 KiB) and in cache; measured on two
-/// cores it cuts the CPU time of phi's forward + backward by about a fifth.
-/// The fully connected layers then run once over the whole stack.
+/// On backends without phi's fused kernels (GPUs), phi runs burn's
+/// convolutions over chunks of images whose first-layer output is at most
+/// this many bytes, keeping every temporary of the conv kernels small. The
+/// fully connected layers then run once over the whole stack.
 pub const PHI_CHUNK_BYTES: usize = 4 << 20;
 
 /// phi: 3x3 conv + 2x2 max-pool + ReLU per layer, then two fully
-/// connected layers. `[N, 3, H, W] -> [N, feature_dim]`.
+/// connected layers. `[N, H, W, 3]` (channels last, as images are stored)
+/// `-> [N, feature_dim]`.
+///
+/// On burn's CPU backend each conv layer is one fused kernel
+/// ([`crate::kernels`]) that keeps the images channels-last throughout;
+/// elsewhere burn's own operations run in NCHW. Both flatten the last map
+/// in NCHW order, so a model's weights mean the same on either path.
 #[derive(Module, Debug)]
 pub struct Phi {
     convs: Vec<Conv2d>,
@@ -55,12 +60,46 @@ impl Phi {
         }
     }
 
-    /// Encode a stack of images.
+    /// The convolutions, first layer first.
+    pub fn convs(&self) -> &[Conv2d] {
+        &self.convs
+    }
+
+    /// Encode a stack of channels-last images `[N, H, W, 3]`.
     pub fn forward(&self, images: Tensor<4>) -> Tensor<2> {
+        if kernels::fused_on(&images.device()) {
+            let x = self.convolve_fused(images);
+            self.fc2.forward(relu(self.fc1.forward(x)))
+        } else {
+            self.forward_reference(images)
+        }
+    }
+
+    /// phi with burn's own operations (`conv2d`, `max_pool2d`, `relu` in
+    /// NCHW) on any backend: what GPUs run, and the definition the fused
+    /// CPU kernels are tested against.
+    pub fn forward_reference(&self, images: Tensor<4>) -> Tensor<2> {
+        let x = self.convolve_chunked(images.permute([0, 3, 1, 2]));
+        self.fc2.forward(relu(self.fc1.forward(x)))
+    }
+
+    /// The conv stack with the fused kernels, `[n, H, W, 3] -> [n, C h w]`.
+    fn convolve_fused(&self, images: Tensor<4>) -> Tensor<2> {
+        let mut x = images;
+        for conv in &self.convs {
+            let bias = conv.bias.as_ref().expect("phi's convolutions have a bias");
+            x = kernels::conv_block(x, conv.weight.val(), bias.val());
+        }
+        let [n, h, w, c] = x.dims();
+        x.permute([0, 3, 1, 2]).reshape([n, c * h * w])
+    }
+
+    /// burn's conv stack over chunks of NCHW images.
+    fn convolve_chunked(&self, images: Tensor<4>) -> Tensor<2> {
         let [n, _, h, w] = images.dims();
         let first = self.convs.first().map_or(1, |c| c.weight.dims()[0]);
         let chunk = (PHI_CHUNK_BYTES / (first * h * w * 4)).max(1);
-        let x = if n <= chunk {
+        if n <= chunk {
             self.convolve(images)
         } else {
             let parts = (0..n)
@@ -68,8 +107,7 @@ impl Phi {
                 .map(|s| self.convolve(images.clone().narrow(0, s, chunk.min(n - s))))
                 .collect();
             Tensor::cat(parts, 0)
-        };
-        self.fc2.forward(relu(self.fc1.forward(x)))
+        }
     }
 
     /// The convolutional stack, flattened: `[n, 3, H, W] -> [n, C h w]`.
@@ -430,7 +468,7 @@ impl RpfModel {
     }
 
     /// Convert a host batch to tensors on the model's device: one pass over
-    /// the images (u8 HWC -> f32 NCHW, padding and unused reference images
+    /// the images (u8 HWC -> f32 NHWC, padding and unused reference images
     /// skipped), plus the small index, mask and pose tensors.
     pub fn prepare(&self, batch: &EpisodeBatch) -> Result<BatchTensors, ModelError> {
         self.check_resolution(batch.memory.height, batch.memory.width)?;

@@ -443,8 +443,8 @@ fn variant_configs_differ_in_parameters() {
 
 #[test]
 fn phi_of_a_chunked_stack_equals_phi_of_each_image() {
-    // A first layer of 256 channels at 64x64 is 4 MiB per image: phi then
-    // convolves one image at a time.
+    // burn's operations (GPUs' path): a first layer of 256 channels at 64x64
+    // is 4 MiB per image, so phi convolves one image at a time.
     let config = ModelConfig {
         conv_widths: vec![256, 8, 8, 8, 8],
         image_height: 64,
@@ -455,15 +455,72 @@ fn phi_of_a_chunked_stack_equals_phi_of_each_image() {
     let device = plain();
     let model = RpfModel::new(&config, &device).unwrap();
     let x = Tensor::<4>::random(
-        [3, 3, 64, 64],
+        [3, 64, 64, 3],
         burn::tensor::Distribution::Uniform(-0.5, 0.5),
         &device,
     );
-    let all = host(model.phi().forward(x.clone()));
+    let all = host(model.phi().forward_reference(x.clone()));
     for i in 0..3 {
-        let one = host(model.phi().forward(x.clone().narrow(0, i, 1)));
+        let one = host(model.phi().forward_reference(x.clone().narrow(0, i, 1)));
         assert_close(&all[i * 16..(i + 1) * 16], &one, 1e-5, "phi");
+        let fused = host(model.phi().forward(x.clone().narrow(0, i, 1)));
+        assert_close(&all[i * 16..(i + 1) * 16], &fused, 1e-4, "fused phi");
     }
+}
+
+#[test]
+fn phis_fused_kernels_equal_burns_operations_forward_and_backward() {
+    let config = ModelConfig {
+        image_height: 32,
+        image_width: 32,
+        conv_widths: vec![8, 16, 16, 8],
+        ..tiny(Variant::Rpf)
+    };
+    let device = autodiff();
+    let model = RpfModel::new(&config, &device).unwrap();
+    let images = Tensor::<4>::random(
+        [5, 32, 32, 3],
+        burn::tensor::Distribution::Uniform(-1.0, 1.0),
+        &device,
+    );
+    let target = Tensor::<2>::random(
+        [5, config.feature_dim],
+        burn::tensor::Distribution::Uniform(-1.0, 1.0),
+        &device,
+    );
+    let run = |fused: bool| {
+        let x = images.clone().require_grad();
+        let y = if fused {
+            model.phi().forward(x.clone())
+        } else {
+            model.phi().forward_reference(x.clone())
+        };
+        let out = host(y.clone());
+        let grads = (y * target.clone()).sum().backward();
+        let dx = host(x.grad(&grads).expect("input gradient"));
+        let params = GradientsParams::from_grads(grads, model.phi());
+        let mut dw = Vec::new();
+        for conv in model.phi().convs() {
+            dw.extend(host(
+                params.get::<4>(conv.weight.id).expect("weight gradient"),
+            ));
+            let bias = conv.bias.as_ref().unwrap();
+            dw.extend(host(params.get::<1>(bias.id).expect("bias gradient")));
+        }
+        (out, dx, dw)
+    };
+    let (fused, reference) = (run(true), run(false));
+    assert_close(&fused.0, &reference.0, 1e-4, "phi forward");
+    assert_close(&fused.1, &reference.1, 1e-4, "gradient of the images");
+    assert_close(
+        &fused.2,
+        &reference.2,
+        1e-4,
+        "gradients of the convolutions",
+    );
+    assert!(fused.2.iter().any(|g| g.abs() > 1e-3), "gradients flow");
+    // Same inputs, same bytes.
+    assert_eq!(run(true), fused);
 }
 
 #[test]
