@@ -74,7 +74,7 @@ impl BlockShape {
 
     fn check(&self, x: &[f32], weight: &[f32]) {
         assert!(
-            self.h >= 2 && self.w >= 2 && self.h % 2 == 0 && self.w % 2 == 0,
+            self.h >= 2 && self.w >= 2 && self.h.is_multiple_of(2) && self.w.is_multiple_of(2),
             "conv block: {}x{} input, the 2x2 pool needs even sides",
             self.h,
             self.w
@@ -414,7 +414,9 @@ pub fn backward(
     };
 
     let new_bufs = || (Vec::new(), Vec::new(), Vec::new());
-    let (dx, partials): (Option<Vec<f32>>, Vec<(Vec<f32>, Vec<f32>)>) = if need_x {
+    // Each task's (weight-matrix gradient, bias gradient).
+    type Partials = Vec<(Vec<f32>, Vec<f32>)>;
+    let (dx, partials): (Option<Vec<f32>>, Partials) = if need_x {
         let mut dx = vec![0.0f32; s.input_len()];
         let partials = dx
             .par_chunks_mut(per_task * image_in)
