@@ -10,7 +10,7 @@ TRAIN_HOUSES ?= 8
 VAL_HOUSES ?= 2
 TEST_HOUSES ?= 10
 
-.PHONY: all build scenes datagen train train-variants train-long data-houses32 train-houses32 train-pointer train-dagger train-dagger2 eval eval-baselines eval-rpf report trajectories \
+.PHONY: all build scenes datagen train train-variants train-long data-houses32 train-houses32 train-pointer train-dagger train-dagger2 dagger eval eval-baselines eval-rpf report trajectories \
 	paper paper-data paper-train test lint fmt bench clean-data
 
 all: scenes datagen train eval report trajectories
@@ -80,6 +80,13 @@ train-dagger: train-houses32 train-pointer
 train-dagger2: train-dagger
 	$(RPF) datagen --config configs/datagen/houses32-dagger2.toml --policy-checkpoint runs/pointer-dagger1/checkpoint/model --beta 0.3
 	$(RPF) train --config configs/train/pointer-dagger2.toml --out runs/pointer-dagger2 --resume
+
+# DAgger as one stage (configs/dagger/default.toml): runs/default is round 0;
+# each round rolls out the previous round's model mixed with the expert,
+# labels every visited pose and continues the model on the data of all
+# rounds so far. Resumable: run it again after an interruption.
+dagger: train
+	$(RPF) dagger --config configs/dagger/default.toml --out runs/dagger
 
 # Evaluation on the committed frozen manifests (test houses are regenerated
 # from their seeds where missing and checked by content hash). Each

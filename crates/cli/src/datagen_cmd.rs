@@ -103,6 +103,20 @@ enum DatagenCommand {
         #[arg(long, default_value = "datasets")]
         datasets: PathBuf,
     },
+    /// What a dataset's roll-outs did: executed actions that were good (a
+    /// beta-0 DAgger round: the learner's accuracy on its own roll-outs),
+    /// collisions, stays, episodes ending near the goal.
+    Stats {
+        /// Dataset manifest (an aggregate one too).
+        #[arg(long)]
+        manifest: PathBuf,
+        /// Root of datasets.
+        #[arg(long, default_value = "datasets")]
+        datasets: PathBuf,
+        /// Print JSON instead of a line.
+        #[arg(long)]
+        json: bool,
+    },
     /// Build the manifest from shards made anywhere (e.g. by several jobs).
     Gather {
         /// Datagen config.
@@ -170,6 +184,31 @@ pub fn run(args: DatagenArgs) -> Result<()> {
                 m.shards.len(),
                 m.rows()
             );
+        }
+        Some(DatagenCommand::Stats {
+            manifest,
+            datasets,
+            json,
+        }) => {
+            let m = DatasetManifest::read(&manifest)
+                .with_context(|| format!("reading {}", manifest.display()))?;
+            let s = rpf_datagen::stats::dataset_stats(&m, &datasets)
+                .with_context(|| format!("reading the shards of {}", manifest.display()))?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&s)?);
+            } else {
+                println!(
+                    "{}: {} episodes ({} homing), {} steps: executed action good {:.3}, collisions {:.3} of steps, {:.2} stays per episode, {:.3} ended within 0.8 m of the goal",
+                    m.name,
+                    s.episodes,
+                    s.homing,
+                    s.steps,
+                    s.good_executed,
+                    s.collisions,
+                    s.stays_per_episode,
+                    s.ended_near_goal
+                );
+            }
         }
         Some(DatagenCommand::Gather {
             config,

@@ -2,6 +2,7 @@
 //! its arguments, shows progress and calls into the library crates.
 
 mod bench_cmd;
+mod dagger_cmd;
 mod datagen_cmd;
 mod episode_cmd;
 mod eval_cmd;
@@ -33,6 +34,8 @@ enum Command {
     Datagen(datagen_cmd::DatagenArgs),
     /// Training: stream shards into the RPF network, validate, checkpoint, resume.
     Train(train_cmd::TrainArgs),
+    /// DAgger: roll out the model being trained, label, aggregate, retrain; resumable.
+    Dagger(dagger_cmd::DaggerArgs),
     /// Evaluation: frozen manifests, policies, results and reports.
     Eval(eval_cmd::EvalArgs),
     /// Benchmarks that print throughput figures.
@@ -40,7 +43,8 @@ enum Command {
 }
 
 /// Exit status: 0 on success, 1 on an error; `rpf train` stopped by a
-/// signal exits with 128 + its number (130 for SIGINT, 143 for SIGTERM).
+/// signal (and `rpf dagger`) exits with 128 + its number (130 for SIGINT,
+/// 143 for SIGTERM).
 fn main() -> Result<ExitCode> {
     tracing_subscriber::fmt()
         .with_env_filter(
@@ -61,6 +65,7 @@ fn main() -> Result<ExitCode> {
         Command::Scenes(a) => done(scenes_cmd::run(a)),
         Command::Datagen(a) => done(datagen_cmd::run(a)),
         Command::Train(a) => train_cmd::run(a),
+        Command::Dagger(a) => dagger_cmd::run(a),
         Command::Eval(a) => done(eval_cmd::run(a)),
         Command::Bench(a) => done(bench_cmd::run(a)),
     }

@@ -56,13 +56,13 @@ fn bar_for(step: u64, total: u64) -> ProgressBar {
 
 /// The exit status of a command stopped by signal `signal`: 128 + its
 /// number, as a shell reports it (130 for SIGINT, 143 for SIGTERM).
-fn signal_status(signal: i32) -> u8 {
+pub(crate) fn signal_status(signal: i32) -> u8 {
     u8::try_from(128 + signal).unwrap_or(u8::MAX)
 }
 
 /// Stop after the current step on SIGINT or SIGTERM; a second one while
 /// the first is being handled terminates at once (with the same status).
-fn stop_on_signals() -> Result<SignalFlag> {
+pub(crate) fn stop_on_signals() -> Result<SignalFlag> {
     let stop = SignalFlag::new();
     let stopping = Arc::new(AtomicBool::new(false));
     for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
@@ -82,6 +82,90 @@ fn stop_on_signals() -> Result<SignalFlag> {
 
 /// `rpf train`: exits 0 when the run is finished, 128 + the signal when a
 /// signal stopped it (its state saved for `--resume`).
+/// Progress bar and validation lines of a training run.
+pub(crate) struct TrainProgress {
+    out: PathBuf,
+    bar: Option<ProgressBar>,
+    smoothed: Option<f64>,
+    trained: u64,
+}
+
+impl TrainProgress {
+    pub(crate) fn new(out: &std::path::Path) -> Self {
+        Self {
+            out: out.to_path_buf(),
+            bar: None,
+            smoothed: None,
+            trained: 0,
+        }
+    }
+
+    #[allow(clippy::print_stdout)]
+    pub(crate) fn on_event(&mut self, e: Event<'_>) {
+        match e {
+            Event::Start {
+                step,
+                total,
+                episodes_per_epoch,
+                resumed,
+            } => {
+                let b = bar_for(step, total);
+                b.println(format!(
+                    "{} {} at step {step} of {total} ({episodes_per_epoch} episodes per epoch)",
+                    if resumed { "resuming" } else { "training" },
+                    self.out.display()
+                ));
+                self.bar = Some(b);
+            }
+            Event::Step(r) => {
+                self.trained += 1;
+                let eps = self
+                    .smoothed
+                    .map_or(r.episodes_per_s, |s| 0.9 * s + 0.1 * r.episodes_per_s);
+                self.smoothed = Some(eps);
+                if let Some(b) = &self.bar {
+                    b.set_position(r.step);
+                    b.set_message(format!(
+                        "loss {:.4} acc {:.3} lr {:.2e} {:.2} episodes/s",
+                        r.loss, r.accuracy, r.lr, eps
+                    ));
+                }
+            }
+            Event::Validation(v) => {
+                let mut line = format!("step {}: validation", v.step);
+                if let Some(l) = v.val_loss {
+                    line.push_str(&format!(
+                        " loss {l:.4} acc {:.3}",
+                        v.val_accuracy.unwrap_or(0.0)
+                    ));
+                }
+                for c in &v.closed_loop {
+                    line.push_str(&format!(
+                        ", {} success {:.3} SPL {:.3}",
+                        c.task, c.success, c.spl
+                    ));
+                }
+                if v.best {
+                    line.push_str(" (best so far: saved to model/)");
+                }
+                match &self.bar {
+                    Some(b) => b.println(line),
+                    None => println!("{line}"),
+                }
+            }
+            Event::Checkpoint { .. } => {}
+        }
+    }
+
+    /// Clears the bar; the number of steps trained in this process.
+    pub(crate) fn finish(&mut self) -> u64 {
+        if let Some(b) = self.bar.take() {
+            b.finish_and_clear();
+        }
+        self.trained
+    }
+}
+
 #[allow(clippy::print_stdout)]
 pub fn run(args: TrainArgs) -> Result<ExitCode> {
     let mut overrides = args.set.clone();
@@ -110,63 +194,9 @@ pub fn run(args: TrainArgs) -> Result<ExitCode> {
 
     let stop = stop_on_signals()?;
 
-    let mut bar: Option<ProgressBar> = None;
-    let mut smoothed: Option<f64> = None;
-    let mut trained = 0u64;
-    let report = train(&cfg, &args.out, mode, &stop, &mut |e| match e {
-        Event::Start {
-            step,
-            total,
-            episodes_per_epoch,
-            resumed,
-        } => {
-            let b = bar_for(step, total);
-            b.println(format!(
-                "{} {} at step {step} of {total} ({episodes_per_epoch} episodes per epoch)",
-                if resumed { "resuming" } else { "training" },
-                args.out.display()
-            ));
-            bar = Some(b);
-        }
-        Event::Step(r) => {
-            trained += 1;
-            let eps = smoothed.map_or(r.episodes_per_s, |s| 0.9 * s + 0.1 * r.episodes_per_s);
-            smoothed = Some(eps);
-            if let Some(b) = &bar {
-                b.set_position(r.step);
-                b.set_message(format!(
-                    "loss {:.4} acc {:.3} lr {:.2e} {:.2} episodes/s",
-                    r.loss, r.accuracy, r.lr, eps
-                ));
-            }
-        }
-        Event::Validation(v) => {
-            let mut line = format!("step {}: validation", v.step);
-            if let Some(l) = v.val_loss {
-                line.push_str(&format!(
-                    " loss {l:.4} acc {:.3}",
-                    v.val_accuracy.unwrap_or(0.0)
-                ));
-            }
-            for c in &v.closed_loop {
-                line.push_str(&format!(
-                    ", {} success {:.3} SPL {:.3}",
-                    c.task, c.success, c.spl
-                ));
-            }
-            if v.best {
-                line.push_str(" (best so far: saved to model/)");
-            }
-            match &bar {
-                Some(b) => b.println(line),
-                None => println!("{line}"),
-            }
-        }
-        Event::Checkpoint { .. } => {}
-    });
-    if let Some(b) = &bar {
-        b.finish_and_clear();
-    }
+    let mut shown = TrainProgress::new(&args.out);
+    let report = train(&cfg, &args.out, mode, &stop, &mut |e| shown.on_event(e));
+    let trained = shown.finish();
     let report = report.with_context(|| format!("training into {}", args.out.display()))?;
     if report.interrupted {
         let by = report

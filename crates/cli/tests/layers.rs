@@ -32,8 +32,20 @@ const LAYERS: &[(&str, &[&str])] = &[
         ],
     ),
     (
+        "rpf-dagger",
+        &[
+            "rpf-core",
+            "rpf-sim",
+            "rpf-shards",
+            "rpf-datagen",
+            "rpf-eval",
+            "rpf-train",
+        ],
+    ),
+    (
         "rpf",
         &[
+            "rpf-dagger",
             "rpf-core",
             "rpf-scenes",
             "rpf-sim",

@@ -31,6 +31,14 @@ pub struct EpisodeMix {
     pub world_change: f64,
     /// Execution world variants used for world changes.
     pub exec_rs: Vec<f64>,
+    /// Labels: within this distance (m) of the goal position stay is the
+    /// only good action, and the expert stops there. Absent: the expert's
+    /// own goal region (`rpf_sim::GOAL_RADIUS`, 0.2 m), as in every dataset
+    /// made before this option (left out of the config, so their hashes and
+    /// shard keys are unchanged). Success counts 0.8 m; 0.4 m makes a
+    /// learned policy's "stop near the goal" a label it sees often enough.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stay_radius: Option<f64>,
 }
 
 /// The behaviour policy that drives the roll-outs.
@@ -178,6 +186,13 @@ impl DatagenConfig {
         }
         if e.exec_rs.iter().any(|r| !(0.0..=1.0).contains(r)) {
             return Err("episodes.exec_rs must lie in [0, 1]".into());
+        }
+        if let Some(r) = e.stay_radius
+            && !(r > 0.0 && r < 0.8)
+        {
+            return Err(format!(
+                "episodes.stay_radius = {r} m must lie in (0, 0.8): inside the success radius"
+            ));
         }
         Ok(())
     }

@@ -9,5 +9,6 @@ pub mod error;
 pub mod policy;
 pub mod rollout;
 pub mod run;
+pub mod stats;
 
 pub use error::DatagenError;

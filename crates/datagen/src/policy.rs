@@ -94,6 +94,8 @@ pub(crate) struct BehaviourActor<'a> {
     pub(crate) learned: Option<Box<dyn Actor + 'a>>,
     pub(crate) beta: f64,
     pub(crate) random_action_rate: f64,
+    /// The stay region (goal position, radius), when the config sets one.
+    pub(crate) stay: Option<((f64, f64), f64)>,
     /// Per-episode stream of mixing, random injection and tie-breaks.
     pub(crate) rng: Stream,
     /// Observations so far, `[t, H, W, 3]`.
@@ -105,7 +107,13 @@ pub(crate) struct BehaviourActor<'a> {
 impl Actor for BehaviourActor<'_> {
     fn act(&mut self, obs: &Observation<'_>) -> Result<Action, PolicyError> {
         self.obs_images.extend_from_slice(&obs.image.rgb);
-        let good = self.expert.good_actions(&obs.true_pose());
+        let pose = obs.true_pose();
+        let good = match self.stay {
+            Some(((gx, gy), r)) if (pose.x - gx).hypot(pose.y - gy) <= r => {
+                ActionMask::only(Action::Stay)
+            }
+            _ => self.expert.good_actions(&pose),
+        };
         // Fixed draw order per step: mixing, random injection, tie-break.
         let u_mix = self.rng.uniform();
         let u_random = self.rng.uniform();

@@ -218,6 +218,10 @@ pub fn make_episode<'a>(
             learned,
             beta: behaviour.beta,
             random_action_rate: behaviour.random_action_rate,
+            stay: cfg
+                .episodes
+                .stay_radius
+                .map(|r| ((ep.goal.x, ep.goal.y), r)),
             rng: Stream::derive(BEHAVIOUR_STREAM, &[ep.seed]),
             obs_images: Vec::with_capacity(cfg.camera.size().rgb_len() * ep.t as usize),
             good: Vec::with_capacity(ep.t as usize),

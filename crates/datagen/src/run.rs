@@ -206,6 +206,7 @@ fn existing_entry(
         rows: reader.rows,
         bytes,
         scenes: vec![p.scene.clone()],
+        dataset: None,
     })
 }
 
@@ -265,6 +266,7 @@ fn build_shard(
         rows: records.len() as u64,
         bytes: bytes.len() as u64,
         scenes: vec![p.scene.clone()],
+        dataset: None,
     })
 }
 

@@ -138,6 +138,10 @@ fn episodes_hold_what_the_schema_promises() {
         }
     }
     assert_eq!(tasks.len(), 2, "the tiny config mixes following and homing");
+    // Random actions (20 % of the steps) are often not good ones.
+    let st = rpf_datagen::stats::dataset_stats(&m, &o.datasets).unwrap();
+    assert_eq!((st.episodes, st.steps), (8, 8 * cfg.steps() as u64));
+    assert!(st.good_executed < 1.0 && st.good_executed > 0.5, "{st:?}");
 }
 
 #[test]
@@ -302,4 +306,56 @@ fn bad_configs_are_refused_with_the_file_name() {
     .unwrap_err()
     .to_string();
     assert!(e.contains("wide") && e.contains("broken.toml"), "{e}");
+}
+
+#[test]
+fn a_stay_radius_makes_stay_the_only_good_action_near_the_goal() {
+    let t = tempfile::tempdir().unwrap();
+    let o = opts(t.path());
+    let mut cfg = tiny(t.path());
+    cfg.behaviour.random_action_rate = 0.0;
+    let mut wide = cfg.clone();
+    wide.name = "tiny-stay".into();
+    wide.episodes.stay_radius = Some(0.4);
+    make(&cfg, &o);
+    make(&wide, &o);
+    // Without the option the config (and so every key) is what it was.
+    assert!(!manifest(&o, &cfg).contains("stay_radius"));
+    assert!(manifest(&o, &wide).contains("\"stay_radius\": 0.4"));
+    let m = DatasetManifest::read(&o.manifest_path(&wide)).unwrap();
+    let plain = DatasetManifest::read(&o.manifest_path(&cfg)).unwrap();
+    assert_ne!(m.shards[0].key, plain.shards[0].key);
+
+    let (mut inside, mut outside) = (0, 0);
+    for e in &m.shards {
+        for r in shard::read_all(&shard_path(&o.dataset_dir(&wide), &e.key)).unwrap() {
+            for (i, p) in r.poses.iter().take(r.good.len()).enumerate() {
+                let d =
+                    (f64::from(p[0]) - r.goal_world[0]).hypot(f64::from(p[1]) - r.goal_world[1]);
+                if d <= 0.4 - 1e-4 {
+                    inside += 1;
+                    assert_eq!(r.good[i], 1, "only stay is good {d:.3} m from the goal");
+                    assert_eq!(r.actions[i], 0, "the expert stays {d:.3} m from the goal");
+                } else if d > 0.4 + 1e-4 {
+                    outside += 1;
+                    assert_eq!(r.good[i] & 1, 0, "stay is not good {d:.3} m from the goal");
+                }
+            }
+        }
+    }
+    assert!(
+        inside > 0 && outside > 0,
+        "{inside} steps inside, {outside} outside"
+    );
+    // The expert alone executes only good actions; it stops near the goal.
+    let st = rpf_datagen::stats::dataset_stats(&m, &o.datasets).unwrap();
+    assert_eq!(st.episodes, 8);
+    assert_eq!(st.good_executed, 1.0);
+    assert!(st.stays_per_episode > 0.0);
+    let mut bad = cfg.clone();
+    bad.episodes.stay_radius = Some(0.9);
+    let path = t.path().join("bad.toml");
+    fs::write(&path, toml::to_string(&bad).unwrap()).unwrap();
+    let e = DatagenConfig::read(&path).unwrap_err().to_string();
+    assert!(e.contains("stay_radius") && e.contains("bad.toml"), "{e}");
 }

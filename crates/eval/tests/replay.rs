@@ -163,35 +163,40 @@ fn an_rpf_model_replays_deterministically_from_a_saved_directory() {
     use rpf_model::{ModelConfig, RpfModel};
     let t = tempfile::tempdir().unwrap();
     let m = EvalManifest::read(&tiny_path()).unwrap();
-    let config = ModelConfig {
-        conv_widths: vec![4, 8, 8, 8, 8],
-        image_height: m.camera.height as usize,
-        image_width: m.camera.width as usize,
-        ..ModelConfig::default()
-    };
-    let dir = t.path().join("model");
-    RpfModel::new(&config, &Device::flex())
-        .unwrap()
-        .save(&dir)
-        .unwrap();
-    let p = rpf_eval::RpfPolicy::load(&dir).unwrap();
-    assert_eq!(p.name(), "rpf");
-    let root = t.path().join("scenes");
-    let one = rayon::ThreadPoolBuilder::new()
-        .num_threads(1)
-        .build()
-        .unwrap();
-    let (ra, ea) = one.install(|| replay(&m, &root, &p));
-    let (rb, eb) = replay(&m, &root, &p);
-    assert_eq!(ea.len(), m.episodes.len(), "rpf runs following and homing");
-    assert_eq!(ea, eb);
-    assert_eq!(ra, rb);
-    assert!(ea.iter().all(|e| e.actions.len() == 40));
-    // The weights' hash is part of the results key.
-    assert_eq!(
-        ra.policy.key["weights_blake3"],
-        serde_json::json!(p.weights_hash())
-    );
+    // Also a model that takes the executed action back as an input: the
+    // closed loop hands it over (`Observation::previous`).
+    for previous_action in [false, true] {
+        let config = ModelConfig {
+            conv_widths: vec![4, 8, 8, 8, 8],
+            image_height: m.camera.height as usize,
+            image_width: m.camera.width as usize,
+            previous_action,
+            ..ModelConfig::default()
+        };
+        let dir = t.path().join(format!("model-{previous_action}"));
+        RpfModel::new(&config, &Device::flex())
+            .unwrap()
+            .save(&dir)
+            .unwrap();
+        let p = rpf_eval::RpfPolicy::load(&dir).unwrap();
+        assert_eq!(p.name(), "rpf");
+        let root = t.path().join("scenes");
+        let one = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()
+            .unwrap();
+        let (ra, ea) = one.install(|| replay(&m, &root, &p));
+        let (rb, eb) = replay(&m, &root, &p);
+        assert_eq!(ea.len(), m.episodes.len(), "rpf runs following and homing");
+        assert_eq!(ea, eb);
+        assert_eq!(ra, rb);
+        assert!(ea.iter().all(|e| e.actions.len() == 40));
+        // The weights' hash is part of the results key.
+        assert_eq!(
+            ra.policy.key["weights_blake3"],
+            serde_json::json!(p.weights_hash())
+        );
+    }
 }
 
 /// The committed world-change suite replays: in every episode's execution

@@ -104,8 +104,27 @@ pub struct EpisodeBatch {
     pub observations: Vec<u8>,
     /// `[B, T]` good-action bit masks.
     pub good_actions: Vec<u8>,
+    /// `[B, T]` the action executed at each step (its code; 0 on padding):
+    /// what a model with `previous_action` sees at the next step.
+    pub actions: Vec<u8>,
     /// `[B, T]` step validity.
     pub step_mask: Vec<bool>,
+}
+
+/// Width of the controller's feedback input: the previous action one-hot
+/// and the view-unchanged flag.
+pub const FEEDBACK_DIM: usize = NUM_ACTIONS + 1;
+
+/// The feedback input of one step: the one-hot of the action executed
+/// before it (zeros at the first step) and 1 when the view is the same as
+/// at the previous step (a blocked forward move or a stay).
+pub fn feedback(previous: Option<u8>, unchanged: bool) -> [f32; FEEDBACK_DIM] {
+    let mut v = [0.0; FEEDBACK_DIM];
+    if let Some(a) = previous {
+        v[usize::from(a).min(NUM_ACTIONS - 1)] = 1.0;
+        v[NUM_ACTIONS] = f32::from(u8::from(unchanged));
+    }
+    v
 }
 
 /// The path an episode walks through its memory.
@@ -306,14 +325,27 @@ impl EpisodeBatch {
     }
 
     /// Add an episode: its path through a reference, its `n <= steps`
-    /// observations (HWC images) and their good-action masks.
+    /// observations (HWC images), their good-action masks and the actions
+    /// executed at them.
     pub fn push_episode(
         &mut self,
         path: PathSpec<'_>,
         observations: &[u8],
         good_actions: &[u8],
+        actions: &[u8],
     ) -> Result<(), ModelError> {
         let n = good_actions.len();
+        if actions.len() != n {
+            return err(format!(
+                "episode of {n} steps has {} executed actions",
+                actions.len()
+            ));
+        }
+        if let Some(a) = actions.iter().find(|&&a| usize::from(a) >= NUM_ACTIONS) {
+            return err(format!(
+                "executed action code {a} (expected 0..{NUM_ACTIONS})"
+            ));
+        }
         let il = self.memory.image_len();
         if n == 0 || n > self.steps {
             return err(format!(
@@ -340,6 +372,8 @@ impl EpisodeBatch {
             .resize(self.observations.len() + pad * il, 0);
         self.good_actions.extend_from_slice(good_actions);
         self.good_actions.resize(self.good_actions.len() + pad, 0);
+        self.actions.extend_from_slice(actions);
+        self.actions.resize(self.actions.len() + pad, 0);
         self.step_mask.extend((0..self.steps).map(|t| t < n));
         Ok(())
     }
@@ -364,6 +398,7 @@ impl EpisodeBatch {
                 b * t * self.memory.image_len(),
             ),
             ("good_actions", self.good_actions.len(), b * t),
+            ("actions", self.actions.len(), b * t),
             ("step_mask", self.step_mask.len(), b * t),
         ];
         for (name, got, want) in checks {
@@ -482,6 +517,9 @@ pub struct BatchTensors {
     pub(crate) good: Tensor<3>,
     /// `[B, T]` 1 where the step counts in the loss.
     pub(crate) counts: Tensor<2>,
+    /// `[B, T, FEEDBACK_DIM]` the controller's feedback input (models
+    /// with `previous_action`).
+    pub(crate) feedback: Option<Tensor<3>>,
     /// Host copies for the accuracy: good masks and counting steps.
     pub(crate) good_host: Vec<u8>,
     pub(crate) counts_host: Vec<bool>,
@@ -656,6 +694,7 @@ pub(crate) fn resolve_rows(rows: Vec<i64>, n: usize, device: &Device) -> Tensor<
 pub(crate) fn batch_tensors(
     batch: &EpisodeBatch,
     visual: bool,
+    with_feedback: bool,
     device: &Device,
 ) -> Result<BatchTensors, ModelError> {
     batch.validate()?;
@@ -696,11 +735,28 @@ pub(crate) fn batch_tensors(
             }
         }
     }
+    let feedback = with_feedback.then(|| {
+        let mut v = Vec::with_capacity(b * t * FEEDBACK_DIM);
+        for e in 0..b {
+            for s in 0..t {
+                let i = e * t + s;
+                let f = if s > 0 && batch.step_mask[i] {
+                    let image = |k: usize| &batch.observations[k * il..(k + 1) * il];
+                    feedback(Some(batch.actions[i - 1]), image(i) == image(i - 1))
+                } else {
+                    feedback(None, false)
+                };
+                v.extend_from_slice(&f);
+            }
+        }
+        float_tensor(v, [b, t, FEEDBACK_DIM], device)
+    });
     Ok(BatchTensors {
         images,
         num_images: n,
         memory,
         steps: t,
+        feedback,
         obs_rows: resolve_rows(obs_rows, n, device),
         good: float_tensor(good, [b, t, NUM_ACTIONS], device),
         counts: float_tensor(counts, [b, t], device),

@@ -153,6 +153,14 @@ pub struct ModelConfig {
     /// the option keep their bytes and hashes.
     #[serde(default, skip_serializing_if = "is_false")]
     pub clamp_pointer: bool,
+    /// Feed the controller what it just did: the previous executed action
+    /// (one-hot, zero at the first step) and whether the view stayed the
+    /// same since the last observation (a blocked forward move or a stay),
+    /// computed from the policy's own images. One more input projection
+    /// (`policy.feedback`); off by default and left out of the serialised
+    /// config when off, like `clamp_pointer`.
+    #[serde(default, skip_serializing_if = "is_false")]
+    pub previous_action: bool,
 }
 
 fn is_false(b: &bool) -> bool {
@@ -175,6 +183,7 @@ impl Default for ModelConfig {
             gru_hidden: 128,
             seed: 0,
             clamp_pointer: false,
+            previous_action: false,
         }
     }
 }
@@ -258,6 +267,11 @@ impl ModelConfig {
             if v == 0 {
                 return bad(format!("{name} is 0"));
             }
+        }
+        if self.previous_action && matches!(self.variant, Variant::NearestNeighbour) {
+            return bad(
+                "previous_action needs a controller; the nearest-neighbour variant has none".into(),
+            );
         }
         Ok(())
     }

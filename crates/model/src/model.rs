@@ -9,7 +9,7 @@ use burn::tensor::module::max_pool2d;
 use burn::tensor::ops::MaxPoolOptions;
 use burn::tensor::{Device, Tensor, TensorData};
 
-use crate::batch::{BatchTensors, MemoryTensors, NUM_ACTIONS};
+use crate::batch::{BatchTensors, FEEDBACK_DIM, MemoryTensors, NUM_ACTIONS};
 use crate::init::{Gain, Init};
 use crate::kernels;
 use crate::{EpisodeBatch, ModelConfig, ModelError, Variant};
@@ -209,6 +209,9 @@ fn gru_update(pre: Tensor<2>, h: Tensor<2>, hidden: &Linear) -> Tensor<2> {
 pub struct Policy {
     memory_in: Linear,
     obs_in: Linear,
+    /// The feedback input (previous action, view unchanged) when the model
+    /// has `previous_action`.
+    feedback: Option<Linear>,
     /// h -> gate pre-activations; `None` for the feed-forward variant.
     hidden: Option<Linear>,
     /// -> 4 action logits (+ the increment b when it is learned).
@@ -232,6 +235,9 @@ impl Policy {
         Self {
             memory_in: init.linear("policy.memory_in", config.memory_dim, width, gain, false),
             obs_in: init.linear("policy.obs_in", config.feature_dim, width, gain, true),
+            feedback: config
+                .previous_action
+                .then(|| init.linear("policy.feedback", FEEDBACK_DIM, width, gain, false)),
             hidden: v.is_recurrent().then(|| {
                 init.linear(
                     "policy.hidden",
@@ -472,7 +478,12 @@ impl RpfModel {
     /// skipped), plus the small index, mask and pose tensors.
     pub fn prepare(&self, batch: &EpisodeBatch) -> Result<BatchTensors, ModelError> {
         self.check_resolution(batch.memory.height, batch.memory.width)?;
-        crate::batch::batch_tensors(batch, self.variant().uses_visual_memory(), &self.device())
+        crate::batch::batch_tensors(
+            batch,
+            self.variant().uses_visual_memory(),
+            self.config.previous_action,
+            &self.device(),
+        )
     }
 
     /// phi over a stack of images, with a zero row appended (the row that
@@ -549,12 +560,20 @@ impl RpfModel {
     }
 
     /// The observation part of the controller's input pre-activations for
-    /// `[.., F]` features.
+    /// `[.., F]` features, with the `[.., FEEDBACK_DIM]` feedback input of
+    /// the same steps when the model takes it.
     pub(crate) fn observation_input<const D: usize>(
         &self,
         features: Tensor<D>,
+        feedback: Option<Tensor<D>>,
     ) -> Option<Tensor<D>> {
-        self.policy.as_ref().map(|p| p.obs_in.forward(features))
+        self.policy.as_ref().map(|p| {
+            let pre = p.obs_in.forward(features);
+            match (&p.feedback, feedback) {
+                (Some(layer), Some(f)) => pre + layer.forward(f),
+                _ => pre,
+            }
+        })
     }
 
     /// One controller step. `obs_pre [B, P]` is [`Self::observation_input`]
@@ -631,7 +650,9 @@ impl RpfModel {
                 increments: Tensor::zeros([b, t], &device),
             };
         }
-        let pre = self.observation_input(obs).expect("policy present");
+        let pre = self
+            .observation_input(obs, batch.feedback.clone())
+            .expect("policy present");
         let [_, _, p] = pre.dims();
         let mut state = self.initial_state(b, &device);
         let mut logits = Vec::with_capacity(t);

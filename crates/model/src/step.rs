@@ -3,7 +3,9 @@
 use burn::tensor::activation::softmax;
 use burn::tensor::{Device, Tensor};
 
-use crate::batch::{ImagePacker, memory_tensors, observation_tensor, resolve_rows};
+use crate::batch::{
+    FEEDBACK_DIM, ImagePacker, feedback, memory_tensors, observation_tensor, resolve_rows,
+};
 use crate::model::{EncodedMemory, PolicyState, argmax};
 use crate::{MemoryBatch, ModelError, NUM_ACTIONS, RpfModel};
 
@@ -51,6 +53,9 @@ pub struct Controller<'m> {
     state: PolicyState,
     batch: usize,
     steps: usize,
+    /// The last step's observations (models with `previous_action`: the
+    /// view-unchanged flag compares against them).
+    last: Vec<u8>,
 }
 
 fn host(t: Tensor<2>) -> Result<Vec<f32>, ModelError> {
@@ -93,6 +98,7 @@ impl RpfModel {
             memory: encoded,
             batch: memory.num_episodes,
             steps: 0,
+            last: Vec::new(),
         })
     }
 }
@@ -112,15 +118,57 @@ impl Controller<'_> {
     pub fn reset(&mut self) {
         self.state = self.model.initial_state(self.batch, &self.device);
         self.steps = 0;
+        self.last.clear();
     }
 
     /// One step: `observations` holds the current RGB u8 HWC image of each
-    /// of the B episodes (`[B, H, W, 3]`).
-    pub fn step(&mut self, observations: &[u8]) -> Result<StepOutput, ModelError> {
+    /// of the B episodes (`[B, H, W, 3]`), `previous` the action code each
+    /// episode executed since the last step (None at the first step). A
+    /// model with `previous_action` needs `previous` from the second step
+    /// on; other models ignore it.
+    pub fn step(
+        &mut self,
+        observations: &[u8],
+        previous: Option<&[u8]>,
+    ) -> Result<StepOutput, ModelError> {
         let c = self.model.config();
         let (b, f) = (self.batch, c.feature_dim);
         let images =
             observation_tensor(observations, b, c.image_height, c.image_width, &self.device)?;
+        let feedback = if c.previous_action {
+            let il = observations.len() / b;
+            let mut v = Vec::with_capacity(b * FEEDBACK_DIM);
+            match (self.steps, previous) {
+                (0, _) => (0..b).for_each(|_| v.extend_from_slice(&feedback(None, false))),
+                (_, Some(p)) if p.len() == b => {
+                    for (e, &a) in p.iter().enumerate() {
+                        if usize::from(a) >= NUM_ACTIONS {
+                            return Err(ModelError::Data(format!(
+                                "previous action code {a} (expected 0..{NUM_ACTIONS})"
+                            )));
+                        }
+                        let same =
+                            observations[e * il..(e + 1) * il] == self.last[e * il..(e + 1) * il];
+                        v.extend_from_slice(&feedback(Some(a), same));
+                    }
+                }
+                (_, p) => {
+                    return Err(ModelError::Data(format!(
+                        "a model with previous_action needs the {b} previous actions at step {}, got {}",
+                        self.steps + 1,
+                        p.map_or("none".to_string(), |p| p.len().to_string())
+                    )));
+                }
+            }
+            self.last.clear();
+            self.last.extend_from_slice(observations);
+            Some(Tensor::<2>::from_data(
+                burn::tensor::TensorData::new(v, [b, FEEDBACK_DIM]),
+                &self.device,
+            ))
+        } else {
+            None
+        };
         let features = self.model.phi().forward(images);
         let (logits, eta, increment) = if let Some(l) = self
             .model
@@ -131,7 +179,7 @@ impl Controller<'_> {
         } else {
             let pre = self
                 .model
-                .observation_input(features)
+                .observation_input(features, feedback)
                 .expect("non-nearest-neighbour variants have a policy");
             self.model.policy_step(&self.memory, &mut self.state, pre)
         };

@@ -153,7 +153,10 @@ pub fn synthetic_batch(spec: &SyntheticSpec) -> Result<EpisodeBatch, ModelError>
         };
         let mut observations = vec![0u8; steps * il];
         let mut good = vec![0u8; steps];
+        // The walk's own actions, then stays (what an expert would do).
+        let mut executed = vec![0u8; steps];
         for t in 0..steps {
+            executed[t] = if t < len { path_actions[t] } else { 0 };
             let k = if homing {
                 len - 1 - t.min(len - 1)
             } else {
@@ -171,6 +174,7 @@ pub fn synthetic_batch(spec: &SyntheticSpec) -> Result<EpisodeBatch, ModelError>
             },
             &observations,
             &good,
+            &executed,
         )?;
     }
     Ok(batch)

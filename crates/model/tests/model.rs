@@ -23,6 +23,7 @@ fn tiny(variant: Variant) -> ModelConfig {
         gru_hidden: 20,
         seed: 7,
         clamp_pointer: false,
+        previous_action: false,
     }
 }
 
@@ -302,7 +303,7 @@ fn step_wise_equals_batched() {
         let mut ctl = model.controller(&batch.memory).unwrap();
         for s in 0..t {
             let obs = observations_at(&batch, b, t, s);
-            let step = ctl.step(&obs).unwrap();
+            let step = ctl.step(&obs, None).unwrap();
             assert_eq!(step.len(), b);
             for e in 0..b {
                 let k = e * t + s;
@@ -410,7 +411,7 @@ fn bad_batches_are_refused() {
         homing_start: None,
     };
     assert!(
-        batch.push_episode(path, &vec![0; il], &[8]).is_err(),
+        batch.push_episode(path, &vec![0; il], &[8], &[0]).is_err(),
         "action 4"
     );
     let path = PathSpec {
@@ -418,10 +419,18 @@ fn bad_batches_are_refused() {
         ..path
     };
     assert!(
-        batch.push_episode(path, &vec![0; il], &[16]).is_err(),
+        batch.push_episode(path, &vec![0; il], &[16], &[0]).is_err(),
         "mask bit 4"
     );
-    batch.push_episode(path, &vec![0; il], &[8]).unwrap();
+    assert!(
+        batch.push_episode(path, &vec![0; il], &[8], &[4]).is_err(),
+        "executed action 4"
+    );
+    assert!(
+        batch.push_episode(path, &vec![0; il], &[8], &[]).is_err(),
+        "no executed action"
+    );
+    batch.push_episode(path, &vec![0; il], &[8], &[3]).unwrap();
     batch.memory.reference_index[0] = 5;
     assert!(model.prepare(&batch).is_err());
 }
@@ -560,7 +569,7 @@ fn a_clamped_pointer_stays_within_the_memory_step_wise_and_batched() {
         let mut ctl = model.controller(&batch.memory).unwrap();
         for s in 0..t {
             let obs = observations_at(&batch, b, t, s);
-            let step = ctl.step(&obs).unwrap();
+            let step = ctl.step(&obs, None).unwrap();
             for e in 0..b {
                 assert_close(
                     &step.eta[e..=e],
@@ -590,4 +599,79 @@ fn the_pointer_clamp_is_left_out_of_configs_that_do_not_use_it() {
     assert_eq!(back, on);
     let old: ModelConfig = serde_json::from_value(off).unwrap();
     assert!(!old.clamp_pointer);
+}
+
+#[test]
+fn previous_action_feedback_is_the_same_step_wise_and_batched_and_is_used() {
+    // Memories of 6 steps and 9 observations: the last observations repeat
+    // (view unchanged) after stays, so both parts of the feedback vary.
+    let mut batch = synthetic_batch(&SyntheticSpec {
+        references: 2,
+        homing_every: 3,
+        seed: 11,
+        ..SyntheticSpec::new(16, 16, 4, 6, 9)
+    })
+    .unwrap();
+    let (b, t) = (4, 9);
+    for v in Variant::ALL
+        .into_iter()
+        .filter(|v| !matches!(v, Variant::NearestNeighbour))
+    {
+        let config = ModelConfig {
+            previous_action: true,
+            ..tiny(v)
+        };
+        let model = RpfModel::new(&config, &plain()).unwrap();
+        let logits = host(model.forward(&model.prepare(&batch).unwrap()).logits);
+        let mut ctl = model.controller(&batch.memory).unwrap();
+        for s in 0..t {
+            let obs = observations_at(&batch, b, t, s);
+            let previous: Vec<u8> = (0..b)
+                .map(|e| batch.actions[e * t + s.max(1) - 1])
+                .collect();
+            let step = ctl.step(&obs, (s > 0).then_some(&previous[..])).unwrap();
+            for e in 0..b {
+                let k = e * t + s;
+                assert_close(
+                    &step.logits[e * 4..e * 4 + 4],
+                    &logits[k * 4..k * 4 + 4],
+                    1e-4,
+                    v.name(),
+                );
+            }
+        }
+        // From the second step on the controller needs what was executed.
+        let mut ctl = model.controller(&batch.memory).unwrap();
+        ctl.step(&observations_at(&batch, b, t, 0), None).unwrap();
+        let e = ctl
+            .step(&observations_at(&batch, b, t, 1), None)
+            .unwrap_err();
+        assert!(e.to_string().contains("previous actions"), "{e}");
+        // Other executed actions give other outputs after the first step.
+        let saved = batch.actions.clone();
+        batch.actions.iter_mut().for_each(|a| *a = (*a + 1) % 4);
+        let other = host(model.forward(&model.prepare(&batch).unwrap()).logits);
+        batch.actions = saved;
+        assert_eq!(
+            other[..4],
+            logits[..4],
+            "{v}: the first step has no feedback"
+        );
+        assert_ne!(other, logits, "{v}: the feedback reaches the logits");
+    }
+    assert!(
+        RpfModel::new(
+            &ModelConfig {
+                previous_action: true,
+                ..tiny(Variant::NearestNeighbour)
+            },
+            &plain()
+        )
+        .is_err()
+    );
+    let off = serde_json::to_value(tiny(Variant::Rpf)).unwrap();
+    assert!(
+        off.get("previous_action").is_none(),
+        "older configs keep their bytes"
+    );
 }

@@ -42,6 +42,20 @@ pub struct ShardEntry {
     pub bytes: u64,
     /// Scenes the episodes come from.
     pub scenes: Vec<SceneRef>,
+    /// The dataset whose directory holds the shard file, when it is not the
+    /// manifest's own: the shards of an aggregate manifest
+    /// ([`DatasetManifest::aggregate`]) stay where their datasets made
+    /// them. Absent (and left out of the JSON) for a dataset's own shards.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dataset: Option<String>,
+}
+
+impl ShardEntry {
+    /// The dataset whose directory holds the shard, for a manifest named
+    /// `manifest_name`.
+    pub fn dataset_name<'a>(&'a self, manifest_name: &'a str) -> &'a str {
+        self.dataset.as_deref().unwrap_or(manifest_name)
+    }
 }
 
 /// A dataset manifest.
@@ -76,6 +90,56 @@ impl DatasetManifest {
             .expect("a manifest serialises to JSON: strings, numbers, hashes and a JSON value");
         v.push(b'\n');
         v
+    }
+
+    /// One manifest over the shards of several datasets (DAgger's rounds
+    /// trained together): every shard of `parts`, in order, renumbered,
+    /// each naming the dataset directory that holds it. The config records
+    /// the parts (name, config hash, manifest hash) and their common
+    /// camera; the parts must share the image size.
+    pub fn aggregate(name: &str, parts: &[DatasetManifest]) -> Result<Self, ShardError> {
+        let first = parts.first().ok_or_else(|| ShardError::Config {
+            dataset: name.to_string(),
+            message: "an aggregate of no datasets".into(),
+        })?;
+        let size = first.image_size()?;
+        let mut shards = Vec::new();
+        let mut listed = Vec::new();
+        for part in parts {
+            let other = part.image_size()?;
+            if other != size {
+                return Err(ShardError::Config {
+                    dataset: name.to_string(),
+                    message: format!(
+                        "{} has {other} images, {} has {size}",
+                        part.name, first.name
+                    ),
+                });
+            }
+            for entry in &part.shards {
+                let dataset = entry.dataset_name(&part.name).to_string();
+                shards.push(ShardEntry {
+                    index: u32::try_from(shards.len()).expect("fewer than 2^32 shards"),
+                    dataset: Some(dataset),
+                    ..entry.clone()
+                });
+            }
+            listed.push(serde_json::json!({
+                "name": part.name,
+                "config_hash": part.config_hash,
+                "manifest_hash": part.hash(),
+            }));
+        }
+        let camera = first.config.get("camera").cloned().unwrap_or_default();
+        let config = serde_json::json!({ "aggregate": listed, "camera": camera });
+        let canonical = serde_json::to_vec(&config).expect("JSON values serialise");
+        Ok(Self {
+            format: MANIFEST_FORMAT,
+            name: name.to_string(),
+            config_hash: ContentHash::of_bytes(&canonical),
+            config,
+            shards,
+        })
     }
 
     /// A section of the datagen config recorded in the manifest (e.g.

@@ -141,6 +141,10 @@ pub struct Observation<'a> {
     /// Privileged simulator state (true pose, collision flag). Learned
     /// policies never read it; see each policy's documentation.
     pub state: &'a SimState,
+    /// The action executed before this observation (None at the first
+    /// one): what the robot commanded, which may not be what this policy
+    /// chose (a DAgger roll-out mixes in the expert). Not privileged.
+    pub previous: Option<Action>,
 }
 
 impl Observation<'_> {
@@ -224,14 +228,18 @@ pub fn run_policy(
     frame: &mut Frame,
 ) -> Result<Rollout, RunError> {
     let exec = ctx.exec;
+    let mut previous = None;
     run_episode(exec.world, ctx.episode, |t, state| {
         exec.renderer.render(&state.pose, ctx.camera, frame);
-        actor
+        let action = actor
             .act(&Observation {
                 t,
                 image: frame,
                 state,
+                previous,
             })
-            .map_err(RunError::from)
+            .map_err(RunError::from)?;
+        previous = Some(action);
+        Ok(action)
     })
 }

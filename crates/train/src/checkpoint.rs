@@ -69,6 +69,22 @@ impl Best {
         }
         s(self) > s(other)
     }
+
+    /// Whether `self` is better than `other` by closed-loop success
+    /// (`val.keep = "success"`): higher success, then lower validation
+    /// loss; earlier wins full ties.
+    pub fn beats_by_success(&self, other: &Best) -> bool {
+        let s = |b: &Best| b.success.filter(|v| v.is_finite()).unwrap_or(0.0);
+        if s(self) != s(other) {
+            return s(self) > s(other);
+        }
+        let l = |b: &Best| {
+            b.val_loss
+                .filter(|v| v.is_finite())
+                .unwrap_or(f64::INFINITY)
+        };
+        l(self) < l(other)
+    }
 }
 
 /// What a checkpoint records besides the model and the optimizer.
@@ -334,5 +350,10 @@ mod best_tests {
         // loss never wins.
         assert!(b(300, Some(0.5), None).beats(&b(200, Some(0.25), None)));
         assert!(!b(300, Some(0.9), Some(f64::NAN)).beats(&b(200, Some(0.1), Some(2.0))));
+        // By success: success first, then the loss; full ties keep the earlier.
+        assert!(b(300, Some(0.5), Some(0.9)).beats_by_success(&b(200, Some(0.25), Some(0.1))));
+        assert!(!b(300, Some(0.25), Some(0.1)).beats_by_success(&b(200, Some(0.5), Some(0.9))));
+        assert!(b(300, Some(0.5), Some(0.1)).beats_by_success(&b(200, Some(0.5), Some(0.2))));
+        assert!(!b(300, Some(0.5), Some(0.2)).beats_by_success(&b(200, Some(0.5), Some(0.2))));
     }
 }

@@ -199,6 +199,10 @@ pub enum Keep {
     /// their data comes from the learner's own mistakes, so a validation
     /// set of expert roll-outs prefers the weights that moved least.
     Last,
+    /// The highest closed-loop success (ties: the lower validation loss).
+    /// What a policy is judged by; needs enough closed-loop episodes
+    /// (`val.closed_loop_episodes`, per task) to tell models apart.
+    Success,
 }
 
 impl Keep {
@@ -356,6 +360,15 @@ impl TrainConfig {
         if self.val.every > 0 && self.val.manifest.is_none() && self.val.closed_loop_episodes == 0 {
             return Err(
                 "val.every > 0 needs val.manifest (val loss) or val.closed_loop_episodes > 0"
+                    .into(),
+            );
+        }
+        if self.val.keep == Keep::Success
+            && self.val.every > 0
+            && self.val.closed_loop_episodes == 0
+        {
+            return Err(
+                "val.keep = \"success\" needs closed-loop validation (val.closed_loop_episodes > 0)"
                     .into(),
             );
         }

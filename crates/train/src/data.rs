@@ -185,8 +185,10 @@ struct Window {
 pub struct DatasetSource {
     /// Dataset name (the manifest's).
     pub name: String,
-    /// `<datasets>/<name>`.
-    pub dir: PathBuf,
+    /// The root of datasets: a shard of dataset `d` is under `<datasets>/<d>`
+    /// (`d` is the manifest's name, or the shard's own dataset in an
+    /// aggregate manifest).
+    pub datasets: PathBuf,
     /// The size of the images the model takes.
     pub image: ImageSize,
 }
@@ -196,9 +198,15 @@ impl DatasetSource {
     pub fn new(manifest: &DatasetManifest, datasets: &Path, image: ImageSize) -> Self {
         Self {
             name: manifest.name.clone(),
-            dir: datasets.join(&manifest.name),
+            datasets: datasets.to_path_buf(),
             image,
         }
+    }
+
+    /// The dataset name and directory holding `entry`.
+    pub fn locate<'a>(&'a self, entry: &'a ShardEntry) -> (&'a str, PathBuf) {
+        let name = entry.dataset_name(&self.name);
+        (name, self.datasets.join(name))
     }
 }
 
@@ -211,13 +219,8 @@ fn load_window(
 ) -> Result<Window, TrainError> {
     let mut all = Vec::new();
     for entry in order.window_entries(epoch, window) {
-        all.extend(read_shard(
-            &source.dir,
-            &source.name,
-            &entry,
-            source.image,
-            stop,
-        )?);
+        let (name, dir) = source.locate(&entry);
+        all.extend(read_shard(&dir, name, &entry, source.image, stop)?);
     }
     let mut slots: Vec<Option<EpisodeRecord>> = all.into_iter().map(Some).collect();
     let episodes = order
@@ -280,8 +283,8 @@ impl EpisodeStream {
         if order.episodes_per_epoch() == 0 {
             return Err(TrainError::Invalid {
                 what: "dataset manifest",
-                message: "the dataset has no episodes".into(),
-                path: source.dir.clone(),
+                message: format!("dataset {} has no episodes", source.name),
+                path: source.datasets.join(&source.name),
             });
         }
         let (tx, rx) = sync_channel(0);
@@ -447,6 +450,7 @@ pub fn make_batch(records: &[EpisodeRecord]) -> Result<EpisodeBatch, TrainError>
             },
             &r.obs_images,
             &r.good,
+            &r.actions,
         )?;
     }
     Ok(batch)
@@ -530,6 +534,7 @@ mod tests {
                 rows: 4,
                 bytes: 0,
                 scenes: Vec::new(),
+                dataset: None,
             })
             .collect()
     }

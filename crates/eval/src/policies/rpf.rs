@@ -101,9 +101,10 @@ struct RpfActor<'a> {
 
 impl Actor for RpfActor<'_> {
     fn act(&mut self, obs: &Observation<'_>) -> Result<Action, PolicyError> {
+        let previous = obs.previous.map(|a| [a.code()]);
         let out = self
             .controller
-            .step(&obs.image.rgb)
+            .step(&obs.image.rgb, previous.as_ref().map(|p| &p[..]))
             .map_err(|e| self.policy.error(e))?;
         Action::from_code(out.greedy_action(0)).map_err(|e| self.policy.error(e))
     }

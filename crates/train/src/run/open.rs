@@ -340,7 +340,8 @@ fn first_episodes(
         if out.len() >= n {
             break;
         }
-        let mut eps = read_shard(&source.dir, &source.name, e, image, &never)?;
+        let (name, dir) = source.locate(e);
+        let mut eps = read_shard(&dir, name, e, image, &never)?;
         eps.truncate(n - out.len());
         out.extend(eps);
     }

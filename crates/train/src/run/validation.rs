@@ -40,7 +40,11 @@ pub(super) fn validate(
         success: closed.as_ref().map(|c| c.1),
         val_loss: loss.map(|l| l.loss),
     };
-    let is_best = cfg.val.keep == Keep::Last || progress.best.is_none_or(|b| this.beats(&b));
+    let is_best = match cfg.val.keep {
+        Keep::Last => true,
+        Keep::Best => progress.best.is_none_or(|b| this.beats(&b)),
+        Keep::Success => progress.best.is_none_or(|b| this.beats_by_success(&b)),
+    };
     if is_best && checkpoint::weights_finite(model) {
         write_model_dir(out, model)?;
         progress.wrote_model = true;

@@ -1,0 +1,309 @@
+//! Running the rounds.
+
+use std::path::{Path, PathBuf};
+
+use rpf_datagen::config::DatagenConfig;
+use rpf_datagen::policy::Behaviour;
+use rpf_datagen::run::{self as datagen, RunOptions};
+use rpf_eval::RpfPolicy;
+use rpf_shards::DatasetManifest;
+use rpf_train::checkpoint::Best;
+use rpf_train::run::{Event, Mode, RUN_FILE};
+use rpf_train::{Stop, TrainConfig, TrainReport, train};
+use serde::{Deserialize, Serialize};
+
+use crate::config::DaggerConfig;
+use crate::error::DaggerError;
+
+/// The per-round record of a DAgger run, `OUT/dagger.json`.
+pub const DAGGER_FILE: &str = "dagger.json";
+
+/// What one round did.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RoundRecord {
+    /// 0 for the expert-data round.
+    pub round: u32,
+    /// The expert's share of the actions in its roll-outs (None: round 0,
+    /// the train config's own data).
+    pub beta: Option<f64>,
+    /// The manifest of the round's new data.
+    pub data: PathBuf,
+    /// Episodes of the round's new data.
+    pub episodes: u64,
+    /// The manifest the round trained on (round 0: its own data; later:
+    /// the aggregate of rounds 0..=round).
+    pub trained_on: PathBuf,
+    /// Episodes of that manifest.
+    pub trained_on_episodes: u64,
+    /// The round's training run.
+    pub run: PathBuf,
+    /// Steps of the round's training.
+    pub steps: u64,
+    /// The validation its `model/` holds (step, closed-loop success, loss).
+    pub best: Option<Best>,
+}
+
+/// What a DAgger run did.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct DaggerReport {
+    /// The finished rounds, round 0 first.
+    pub rounds: Vec<RoundRecord>,
+    /// Stopped by the stop request before the last round finished; run it
+    /// again to continue.
+    pub interrupted: bool,
+    /// The signal that stopped it, if one did.
+    pub signal: Option<i32>,
+}
+
+impl DaggerReport {
+    /// The last finished round's model directory.
+    pub fn model(&self) -> Option<PathBuf> {
+        self.rounds.last().map(|r| r.run.join("model"))
+    }
+}
+
+/// What a DAgger run reports while it works.
+#[derive(Debug)]
+pub enum DaggerEvent<'a> {
+    /// A round starts.
+    Round {
+        /// The round.
+        round: u32,
+        /// The last round.
+        last: u32,
+        /// The expert's share (None for round 0).
+        beta: Option<f64>,
+    },
+    /// The round's roll-outs start: `episodes` to make or find.
+    Rollouts {
+        /// The round.
+        round: u32,
+        /// The dataset name.
+        dataset: &'a str,
+        /// Episodes of the dataset.
+        episodes: u64,
+    },
+    /// `n` more roll-out episodes made.
+    RolloutProgress(u64),
+    /// The round's roll-outs are done.
+    RolloutsDone(&'a datagen::RunReport),
+    /// An event of the round's training.
+    Train(Event<'a>),
+    /// A round finished.
+    RoundDone(&'a RoundRecord),
+}
+
+/// The run directory of a round: `OUT/round-K` (round 0: the config's
+/// `round0` when it names one).
+pub fn round_dir(cfg: &DaggerConfig, out: &Path, round: u32) -> PathBuf {
+    match (&cfg.round0, round) {
+        (Some(dir), 0) => dir.clone(),
+        _ => out.join(format!("round-{round}")),
+    }
+}
+
+fn mode(dir: &Path) -> Mode {
+    if dir.join(RUN_FILE).is_file() {
+        Mode::Resume
+    } else {
+        Mode::Fresh
+    }
+}
+
+fn quoted(path: &Path) -> String {
+    serde_json::to_string(&path.display().to_string()).expect("a string serialises")
+}
+
+fn train_round(
+    round: u32,
+    cfg: &TrainConfig,
+    dir: &Path,
+    stop: &dyn Stop,
+    on_event: &mut dyn FnMut(DaggerEvent<'_>),
+) -> Result<TrainReport, DaggerError> {
+    train(cfg, dir, mode(dir), stop, &mut |e| {
+        on_event(DaggerEvent::Train(e))
+    })
+    .map_err(|source| DaggerError::Train {
+        round,
+        run: dir.to_path_buf(),
+        source: Box::new(source),
+    })
+}
+
+fn read_train_config(cfg: &DaggerConfig, overrides: &[String]) -> Result<TrainConfig, DaggerError> {
+    TrainConfig::read(&cfg.train, overrides).map_err(|e| DaggerError::Config {
+        path: cfg.train.clone(),
+        message: e.to_string(),
+    })
+}
+
+fn write_report(out: &Path, report: &DaggerReport) -> Result<(), DaggerError> {
+    let mut json = serde_json::to_vec_pretty(report).expect("a report serialises");
+    json.push(b'\n');
+    rpf_core::fsio::atomic_write(&out.join(DAGGER_FILE), &json)?;
+    Ok(())
+}
+
+/// Run (or continue) the DAgger rounds of `cfg` into `out`: round `k`
+/// trains in `OUT/round-k`, its roll-outs' manifest and the aggregate go
+/// to `OUT/manifests/`, their shards under the train config's
+/// `data.datasets`. A round whose training already finished is kept as it
+/// is; an interrupted one resumes from its checkpoint.
+pub fn run(
+    cfg: &DaggerConfig,
+    out: &Path,
+    stop: &dyn Stop,
+    on_event: &mut dyn FnMut(DaggerEvent<'_>),
+) -> Result<DaggerReport, DaggerError> {
+    cfg.check().map_err(|message| DaggerError::Config {
+        path: out.join("(config)"),
+        message,
+    })?;
+    let last = cfg.rounds();
+    let mut report = DaggerReport {
+        rounds: Vec::new(),
+        interrupted: false,
+        signal: None,
+    };
+    let stopped = |mut report: DaggerReport| {
+        report.interrupted = true;
+        report.signal = stop.signal();
+        report
+    };
+
+    // Round 0: the train config as it is.
+    on_event(DaggerEvent::Round {
+        round: 0,
+        last,
+        beta: None,
+    });
+    let base = read_train_config(cfg, &[])?;
+    let dir = round_dir(cfg, out, 0);
+    let trained = train_round(0, &base, &dir, stop, on_event)?;
+    if trained.interrupted {
+        return Ok(stopped(report));
+    }
+    let expert = DatasetManifest::read(&base.data.manifest)?;
+    let record = RoundRecord {
+        round: 0,
+        beta: None,
+        data: base.data.manifest.clone(),
+        episodes: expert.rows(),
+        trained_on: base.data.manifest.clone(),
+        trained_on_episodes: expert.rows(),
+        run: dir.clone(),
+        steps: trained.total,
+        best: trained.best,
+    };
+    on_event(DaggerEvent::RoundDone(&record));
+    report.rounds.push(record);
+    write_report(out, &report)?;
+    let mut parts = vec![expert];
+
+    let manifests = out.join("manifests");
+    let template = DatagenConfig::read(&cfg.rollouts).map_err(|e| DaggerError::Config {
+        path: cfg.rollouts.clone(),
+        message: e.to_string(),
+    })?;
+    for round in 1..=last {
+        let beta = cfg.beta[round as usize - 1];
+        on_event(DaggerEvent::Round {
+            round,
+            last,
+            beta: Some(beta),
+        });
+        let previous = round_dir(cfg, out, round - 1);
+        let policy_dir = previous.join("model");
+        if !policy_dir.is_dir() {
+            return Err(DaggerError::NoModel {
+                round: round - 1,
+                run: previous,
+            });
+        }
+        let rollout_err =
+            |source: Box<dyn std::error::Error + Send + Sync>| DaggerError::Rollouts {
+                round,
+                policy: policy_dir.clone(),
+                source,
+            };
+        let policy = RpfPolicy::load(&policy_dir).map_err(|e| rollout_err(Box::new(e)))?;
+
+        let mut rollouts = template.clone();
+        rollouts.name = format!("{}-r{round}", template.name);
+        rollouts.seed = template.seed + u64::from(round);
+        let opts = RunOptions {
+            datasets: base.data.datasets.clone(),
+            manifests: manifests.clone(),
+            shards: None,
+            prune: false,
+        };
+        let behaviour =
+            Behaviour::mixed(Some(&policy), beta, rollouts.behaviour.random_action_rate);
+        on_event(DaggerEvent::Rollouts {
+            round,
+            dataset: &rollouts.name,
+            episodes: u64::from(rollouts.shard_count()) * u64::from(rollouts.episodes_per_shard),
+        });
+        // Roll-outs of the round run on their own thread pool only through
+        // the datagen's rayon loop; progress is forwarded as counts.
+        let (tx, rx) = std::sync::mpsc::channel::<u64>();
+        let made = std::thread::scope(|s| {
+            let worker = s.spawn(|| {
+                let tx = std::sync::Mutex::new(tx);
+                datagen::run(&rollouts, &behaviour, &opts, &|n| {
+                    // A closed receiver only means nobody listens any more.
+                    let _ = tx.lock().map(|t| t.send(n));
+                })
+            });
+            for n in rx {
+                on_event(DaggerEvent::RolloutProgress(n));
+            }
+            worker.join()
+        });
+        let made = match made {
+            Ok(result) => result.map_err(|e| rollout_err(Box::new(e)))?,
+            Err(panic) => std::panic::resume_unwind(panic),
+        };
+        on_event(DaggerEvent::RolloutsDone(&made));
+        let data = opts.manifest_path(&rollouts);
+        let new = DatasetManifest::read(&data)?;
+        let episodes = new.rows();
+        parts.push(new);
+
+        let aggregate = DatasetManifest::aggregate(&format!("{}-all", rollouts.name), &parts)?;
+        let aggregate_path = manifests.join(format!("{}.json", aggregate.name));
+        aggregate.write(&aggregate_path)?;
+
+        let mut overrides = vec![
+            format!("data.manifest={}", quoted(&aggregate_path)),
+            format!("steps={}", cfg.steps),
+            format!("model.init={}", quoted(&policy_dir)),
+        ];
+        overrides.extend(cfg.round_overrides.iter().cloned());
+        let train_cfg = read_train_config(cfg, &overrides)?;
+        let dir = round_dir(cfg, out, round);
+        let trained = train_round(round, &train_cfg, &dir, stop, on_event)?;
+        if trained.interrupted {
+            return Ok(stopped(report));
+        }
+        let record = RoundRecord {
+            round,
+            beta: Some(beta),
+            data,
+            episodes,
+            trained_on: aggregate_path,
+            trained_on_episodes: aggregate.rows(),
+            run: dir,
+            steps: trained.total,
+            best: trained.best,
+        };
+        on_event(DaggerEvent::RoundDone(&record));
+        report.rounds.push(record);
+        write_report(out, &report)?;
+        if stop.requested() {
+            return Ok(stopped(report));
+        }
+    }
+    Ok(report)
+}
