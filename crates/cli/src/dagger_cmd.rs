@@ -83,6 +83,12 @@ pub fn run(args: DaggerArgs) -> Result<ExitCode> {
                     b.val_loss.map_or("-".into(), |l| format!("{l:.4}"))
                 )
             });
+            if let Some(s) = &r.rollouts {
+                println!(
+                    "  roll-outs: executed action good {:.3}, collisions {:.3} of steps, {:.3} ended within 0.8 m of the goal",
+                    s.good_executed, s.collisions, s.ended_near_goal
+                );
+            }
             println!(
                 "  round {} done: trained {} steps on {} episodes; model/: {best}",
                 r.round, r.steps, r.trained_on_episodes

@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 use rpf_datagen::config::DatagenConfig;
 use rpf_datagen::policy::Behaviour;
 use rpf_datagen::run::{self as datagen, RunOptions};
+use rpf_datagen::stats::{DatasetStats, dataset_stats};
 use rpf_eval::RpfPolicy;
 use rpf_shards::DatasetManifest;
 use rpf_train::checkpoint::Best;
@@ -30,6 +31,11 @@ pub struct RoundRecord {
     pub data: PathBuf,
     /// Episodes of the round's new data.
     pub episodes: u64,
+    /// What the round's roll-outs did (None for round 0): how often the
+    /// executed action was good (at beta 0 the learner's accuracy on its
+    /// own roll-outs; at beta b about b + (1 - b) times it), collisions,
+    /// episodes ending near the goal.
+    pub rollouts: Option<DatasetStats>,
     /// The manifest the round trained on (round 0: its own data; later:
     /// the aggregate of rounds 0..=round).
     pub trained_on: PathBuf,
@@ -190,6 +196,7 @@ pub fn run(
         beta: None,
         data: base.data.manifest.clone(),
         episodes: expert.rows(),
+        rollouts: None,
         trained_on: base.data.manifest.clone(),
         trained_on_episodes: expert.rows(),
         run: dir.clone(),
@@ -269,6 +276,7 @@ pub fn run(
         let data = opts.manifest_path(&rollouts);
         let new = DatasetManifest::read(&data)?;
         let episodes = new.rows();
+        let stats = dataset_stats(&new, &opts.datasets).map_err(|e| rollout_err(Box::new(e)))?;
         parts.push(new);
 
         let aggregate = DatasetManifest::aggregate(&format!("{}-all", rollouts.name), &parts)?;
@@ -292,6 +300,7 @@ pub fn run(
             beta: Some(beta),
             data,
             episodes,
+            rollouts: Some(stats),
             trained_on: aggregate_path,
             trained_on_episodes: aggregate.rows(),
             run: dir,

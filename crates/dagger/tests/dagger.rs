@@ -148,6 +148,15 @@ fn each_round_trains_on_the_aggregate_of_all_rounds_so_far() {
         );
     }
     assert_eq!(report.rounds[0].episodes, expert.rows());
+    assert_eq!(report.rounds[0].rollouts, None);
+    for r in &report.rounds[1..] {
+        let s = r
+            .rollouts
+            .as_ref()
+            .expect("later rounds record their roll-outs");
+        assert_eq!(s.episodes, r.episodes);
+        assert!((0.0..=1.0).contains(&s.good_executed));
+    }
     // Each round rolled out another model: the shard keys differ.
     let keys = |k: usize| -> BTreeSet<_> {
         DatasetManifest::read(&report.rounds[k].data)
@@ -196,4 +205,32 @@ fn an_interrupted_dagger_run_continued_equals_an_uninterrupted_one() {
             a.round
         );
     }
+}
+
+#[test]
+fn every_committed_dagger_config_parses_with_its_train_and_rollout_configs() {
+    let dir = repo().join("configs/dagger");
+    let mut n = 0;
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let path = entry.unwrap().path();
+        let cfg = DaggerConfig::read(&path).unwrap();
+        // Paths in committed configs are relative to the repository root.
+        rpf_train::TrainConfig::read(&repo().join(&cfg.train), &cfg.round_overrides)
+            .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        let rollouts = DatagenConfig::read(&repo().join(&cfg.rollouts)).unwrap();
+        assert_eq!(
+            rollouts.behaviour.random_action_rate,
+            0.0,
+            "{}: DAgger roll-outs take no random actions",
+            path.display()
+        );
+        assert_eq!(
+            cfg.beta.last(),
+            Some(&0.0),
+            "{}: beta reaches 0",
+            path.display()
+        );
+        n += 1;
+    }
+    assert!(n >= 1);
 }

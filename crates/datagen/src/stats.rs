@@ -6,12 +6,12 @@ use std::path::Path;
 
 use rpf_shards::{DatasetManifest, shard_path};
 use rpf_sim::metrics::SUCCESS_RADIUS;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::error::DatagenError;
 
 /// Counts over a dataset's episodes.
-#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct DatasetStats {
     /// Episodes.
     pub episodes: u64,
