@@ -141,8 +141,8 @@ impl TrainProgress {
                 }
                 for c in &v.closed_loop {
                     line.push_str(&format!(
-                        ", {} success {:.3} SPL {:.3}",
-                        c.task, c.success, c.spl
+                        ", {} success {:.3} SPL {:.3} own-action accuracy {:.3}",
+                        c.task, c.success, c.spl, c.good_actions
                     ));
                 }
                 if v.best {

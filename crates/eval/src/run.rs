@@ -34,6 +34,12 @@ pub struct EpisodeResult {
     pub actions: Vec<u8>,
     /// Poses visited: the start, then one per step.
     pub poses: Vec<[f64; 3]>,
+    /// Fraction of the steps whose executed action the expert calls good
+    /// at the true pose it was taken from: the policy's accuracy on its own
+    /// roll-out (what training's closed-loop validation reports). Not
+    /// written to results files, so their bytes are what they were.
+    #[serde(skip)]
+    pub good_actions: f64,
 }
 
 /// Aggregate of one setting (None where the policy does not support the
@@ -181,6 +187,13 @@ fn run_one(
     let rollout =
         run_policy(&ctx, actor.as_mut(), &mut frame).map_err(|e| EvalError::run(index, ep, e))?;
     let metrics = EpisodeMetrics::of_rollout(exec_world, &geodesic, &ep.start, &rollout)?;
+    let expert = exec_world.expert(&exec_field)?;
+    let good = rollout
+        .actions
+        .iter()
+        .zip(&rollout.poses)
+        .filter(|(a, p)| expert.good_actions(p).contains(**a))
+        .count();
     Ok(EpisodeResult {
         index,
         setting,
@@ -188,6 +201,7 @@ fn run_one(
         metrics,
         actions: rollout.actions.iter().map(|a| a.code()).collect(),
         poses: rollout.poses.iter().map(|p| [p.x, p.y, p.theta]).collect(),
+        good_actions: good as f64 / rollout.actions.len().max(1) as f64,
     })
 }
 

@@ -50,8 +50,11 @@ fn noise_free_open_loop_and_the_expert_always_succeed_and_noise_hurts_open_loop(
     let t = tempfile::tempdir().unwrap();
     let m = EvalManifest::read(&tiny_path()).unwrap();
     // Regenerated from seeds in an empty scenes directory, as in a fresh clone.
-    let (expert, _) = replay(&m, t.path(), &ExpertEval);
+    let (expert, expert_episodes) = replay(&m, t.path(), &ExpertEval);
     let (open, episodes) = replay(&m, t.path(), &OpenLoop);
+    // Accuracy on its own roll-out: the expert's actions are all good;
+    // open loop's stop being good once the noise has pushed it off the path.
+    assert!(expert_episodes.iter().all(|e| e.good_actions == 1.0));
     for (si, s) in m.settings.iter().enumerate() {
         let e = expert.settings[si].aggregate.unwrap();
         assert_eq!(e.success.value, 1.0, "expert in {}", s.label);
@@ -69,6 +72,11 @@ fn noise_free_open_loop_and_the_expert_always_succeed_and_noise_hurts_open_loop(
         .collect();
     let rate = noisy.iter().filter(|e| e.metrics.success).count() as f64 / noisy.len() as f64;
     assert!(rate < 0.7, "open loop under noise n = 0.2 succeeds {rate}");
+    let accuracy = noisy.iter().map(|e| e.good_actions).sum::<f64>() / noisy.len() as f64;
+    assert!(
+        accuracy < 0.95 && accuracy > 0.2,
+        "open loop's own-action accuracy {accuracy}"
+    );
 }
 
 #[test]
@@ -90,9 +98,18 @@ fn results_are_byte_identical_on_one_and_two_threads() {
     let (jb, lb) = run::write_results(&db, &rb, &eb).unwrap();
     assert!(std::fs::read(&ja).unwrap() == std::fs::read(&jb).unwrap());
     assert!(std::fs::read(&la).unwrap() == std::fs::read(&lb).unwrap());
-    // The files read back.
+    // The files read back, all but the in-memory accuracy on the policy's
+    // own roll-out (not written, so results files keep their bytes).
     assert_eq!(run::read_results(&ja).unwrap(), ra);
-    assert_eq!(run::read_episodes(&la).unwrap(), ea);
+    let unwritten: Vec<EpisodeResult> = ea
+        .iter()
+        .map(|e| EpisodeResult {
+            good_actions: 0.0,
+            ..e.clone()
+        })
+        .collect();
+    assert_eq!(run::read_episodes(&la).unwrap(), unwritten);
+    assert!(ea.iter().any(|e| e.good_actions > 0.0));
 }
 
 #[test]

@@ -62,6 +62,10 @@ pub struct ClosedLoop {
     pub success: f64,
     /// Mean SPL.
     pub spl: f64,
+    /// Mean fraction of the model's own actions that were good (expert
+    /// labels at the poses it visited): accuracy on its own roll-outs.
+    #[serde(default)]
+    pub good_actions: f64,
 }
 
 /// One validation.

@@ -143,6 +143,7 @@ pub fn closed_loop(
             episodes: e.len(),
             success: e.iter().filter(|e| e.metrics.success).count() as f64 / n,
             spl: e.iter().map(|e| e.metrics.spl).sum::<f64>() / n,
+            good_actions: e.iter().map(|e| e.good_actions).sum::<f64>() / n,
         });
     }
     let n = episodes.len().max(1) as f64;
