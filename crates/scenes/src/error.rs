@@ -9,6 +9,17 @@ pub enum SceneError {
     #[error(transparent)]
     Io(#[from] rpf_core::fsio::IoError),
     /// A required file does not exist.
+    /// A command would have replaced a scene it did not generate.
+    #[error(
+        "refusing to replace {}: it holds a scene the house generator did not make ({reason}); move it away or generate into another directory",
+        path.display()
+    )]
+    Foreign {
+        /// The scene directory.
+        path: std::path::PathBuf,
+        /// Why it is not a generated house.
+        reason: String,
+    },
     #[error("missing {what}: {}", path.display())]
     MissingFile {
         /// What the file is (sidecar, OBJ file, MTL file, texture).

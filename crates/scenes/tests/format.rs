@@ -371,3 +371,49 @@ fn empty_scene_and_absent_objects_are_refused() {
         other => panic!("{other:?}"),
     }
 }
+
+#[test]
+fn a_scene_the_generator_did_not_make_is_never_replaced() {
+    let t = tempfile::tempdir().unwrap();
+    let root = t.path();
+    // A user's own scene where generated house val-0001 would go: a copy of
+    // another house with its generator entry removed, as a hand-made or
+    // converted scene's sidecar has none.
+    let dir = house::house_dir(root, Split::Val, 1);
+    house::generate_house(Split::Val, 0)
+        .unwrap()
+        .write_to(&dir)
+        .unwrap();
+    let sidecar = dir.join("scene.toml");
+    let text = fs::read_to_string(&sidecar).unwrap();
+    let start = text
+        .find("[generator]")
+        .expect("generated sidecars name their generator");
+    fs::write(&sidecar, &text[..start]).unwrap();
+    let before = format::content_hash(&dir).unwrap();
+
+    let e = house::generate_split(root, Split::Val, 0..2, &|| {}).unwrap_err();
+    let msg = e.to_string();
+    assert!(
+        msg.contains("refusing to replace")
+            && msg.contains("val-0001")
+            && msg.contains("names no generator"),
+        "{msg}"
+    );
+    assert_eq!(
+        format::content_hash(&dir).unwrap(),
+        before,
+        "left untouched"
+    );
+    // A generated house that differs (an older version, an edit) is still
+    // regenerated, and an empty directory is filled.
+    fs::write(dir.join("scene.obj"), b"o junk\n").unwrap();
+    fs::write(&sidecar, &text).unwrap();
+    house::generate_split(root, Split::Val, 1..2, &|| {}).unwrap();
+    let fresh = house::generate_house(Split::Val, 1).unwrap().content_hash();
+    assert_eq!(format::content_hash(&dir).unwrap(), fresh);
+    let empty = house::house_dir(root, Split::Val, 2);
+    fs::create_dir_all(&empty).unwrap();
+    house::generate_split(root, Split::Val, 2..3, &|| {}).unwrap();
+    assert!(empty.join("scene.toml").is_file());
+}

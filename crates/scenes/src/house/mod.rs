@@ -298,9 +298,48 @@ pub fn house_dir_sized(
         .join(house_id_sized(split, index, size))
 }
 
+/// An error unless `dir` is absent, empty, or holds a house this generator
+/// made (its `scene.toml` names [`GENERATOR_NAME`]): a user's scene placed
+/// where a generated house goes is never replaced.
+fn refuse_foreign(dir: &Path) -> Result<(), SceneError> {
+    /// The one sidecar field this check reads.
+    #[derive(serde::Deserialize)]
+    struct Probe {
+        generator: Option<format::GeneratorInfo>,
+    }
+    let foreign = |reason: String| {
+        Err(SceneError::Foreign {
+            path: dir.to_path_buf(),
+            reason,
+        })
+    };
+    let Ok(mut entries) = std::fs::read_dir(dir) else {
+        return Ok(());
+    };
+    if entries.next().is_none() {
+        return Ok(());
+    }
+    let sidecar = dir.join(format::SIDECAR);
+    let Ok(text) = std::fs::read_to_string(&sidecar) else {
+        return foreign(format!("no readable {}", format::SIDECAR));
+    };
+    match toml::from_str::<Probe>(&text) {
+        Err(e) => foreign(format!("its {} does not parse: {e}", format::SIDECAR)),
+        Ok(Probe { generator: None }) => {
+            foreign(format!("its {} names no generator", format::SIDECAR))
+        }
+        Ok(Probe { generator: Some(g) }) if g.name != GENERATOR_NAME => {
+            foreign(format!("made by {}", g.name))
+        }
+        Ok(_) => Ok(()),
+    }
+}
+
 /// Generate houses `indices` of `split` under `root/<split>/<id>/`, in
 /// parallel. A house whose directory already holds exactly the generated
-/// bytes is not rewritten. `progress` is called once per finished house.
+/// bytes is not rewritten; one that holds an older generated house is
+/// regenerated; a directory holding anything else is refused
+/// ([`SceneError::Foreign`]), never replaced. `progress` is called once per finished house.
 /// Outcomes are returned in index order.
 pub fn generate_split(
     root: &Path,
@@ -331,6 +370,7 @@ pub fn generate_split_sized(
             let out = if same {
                 GenOutcome::Unchanged { id, hash }
             } else {
+                refuse_foreign(&dir)?;
                 files.write_to(&dir)?;
                 GenOutcome::Written { id, hash }
             };
