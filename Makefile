@@ -10,7 +10,7 @@ TRAIN_HOUSES ?= 8
 VAL_HOUSES ?= 2
 TEST_HOUSES ?= 10
 
-.PHONY: all build scenes datagen train train-variants train-long data-houses32 train-houses32 train-pointer train-dagger train-dagger2 dagger eval eval-baselines eval-rpf report trajectories \
+.PHONY: all build scenes datagen train train-variants train-long data-houses32 train-houses32 train-pointer train-dagger train-dagger2 dagger dagger-feedback eval eval-baselines eval-rpf report trajectories \
 	paper paper-data paper-train test lint fmt bench clean-data
 
 all: scenes datagen train eval report trajectories
@@ -87,6 +87,15 @@ train-dagger2: train-dagger
 # rounds so far. Resumable: run it again after an interruption.
 dagger: train
 	$(RPF) dagger --config configs/dagger/default.toml --out runs/dagger
+
+# DAgger from scratch on the 32 training houses with the controller's
+# feedback, the pointer clamp and loss, and stay labels within 0.4 m
+# (configs/dagger/houses32-feedback.toml): round 0 trains 1,000 steps, then
+# eight rounds; about 55 min on 2 cores. results/runs/feedback holds its records.
+dagger-feedback: scenes
+	$(RPF) datagen --config configs/datagen/houses32-stay.toml
+	$(RPF) datagen --config configs/datagen/default-val.toml
+	$(RPF) dagger --config configs/dagger/houses32-feedback.toml --out runs/feedback
 
 # Evaluation on the committed frozen manifests (test houses are regenerated
 # from their seeds where missing and checked by content hash). Each

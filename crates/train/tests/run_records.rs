@@ -10,8 +10,21 @@ use rpf_train::run::{self, RunRecord};
 fn every_committed_run_config_resolves_to_its_recorded_hash_and_bytes() {
     let runs = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../results/runs");
     let mut n = 0;
+    // Runs, and the rounds of DAgger runs (`<run>/round-<k>/`).
+    let mut dirs = Vec::new();
     for e in std::fs::read_dir(&runs).unwrap() {
         let dir = e.unwrap().path();
+        for r in std::fs::read_dir(&dir).into_iter().flatten() {
+            let r = r.unwrap().path();
+            if r.file_name()
+                .is_some_and(|n| n.to_string_lossy().starts_with("round-"))
+            {
+                dirs.push(r);
+            }
+        }
+        dirs.push(dir);
+    }
+    for dir in dirs {
         let record_path = dir.join(run::RUN_FILE);
         if !record_path.is_file() {
             continue;
@@ -24,5 +37,5 @@ fn every_committed_run_config_resolves_to_its_recorded_hash_and_bytes() {
         assert_eq!(cfg.to_toml(), text, "{}", dir.display());
         n += 1;
     }
-    assert!(n >= 8, "{n} run records");
+    assert!(n >= 8 + 9 + 4, "{n} run records");
 }
