@@ -91,7 +91,7 @@ dagger: train
 # DAgger from scratch on the 32 training houses with the controller's
 # feedback, the pointer clamp and loss, and stay labels within 0.4 m
 # (configs/dagger/houses32-feedback.toml): round 0 trains 1,000 steps, then
-# eight rounds; about 55 min on 2 cores. results/runs/feedback holds its records.
+# twelve rounds; about 75 min on 2 cores. results/runs/feedback holds its records.
 dagger-feedback: scenes
 	$(RPF) datagen --config configs/datagen/houses32-stay.toml
 	$(RPF) datagen --config configs/datagen/default-val.toml
