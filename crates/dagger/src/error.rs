@@ -13,6 +13,9 @@ pub enum DaggerError {
         /// What is wrong.
         message: String,
     },
+    /// The DAgger config's values do not make a run.
+    #[error("invalid DAgger config: {0}")]
+    Invalid(String),
     /// A round's training failed.
     #[error("round {round}: training into {}", run.display())]
     Train {

@@ -162,10 +162,14 @@ pub fn run(
     stop: &dyn Stop,
     on_event: &mut dyn FnMut(DaggerEvent<'_>),
 ) -> Result<DaggerReport, DaggerError> {
-    cfg.check().map_err(|message| DaggerError::Config {
-        path: out.join("(config)"),
-        message,
+    cfg.check().map_err(DaggerError::Invalid)?;
+    // Every config a later round needs is read before round 0 trains, so a
+    // mistake in one is reported at once, not after round 0's training.
+    let template = DatagenConfig::read(&cfg.rollouts).map_err(|e| DaggerError::Config {
+        path: cfg.rollouts.clone(),
+        message: e.to_string(),
     })?;
+    read_train_config(cfg, &cfg.round_overrides)?;
     let last = cfg.rounds();
     let mut report = DaggerReport {
         rounds: Vec::new(),
@@ -209,10 +213,6 @@ pub fn run(
     let mut parts = vec![expert];
 
     let manifests = out.join("manifests");
-    let template = DatagenConfig::read(&cfg.rollouts).map_err(|e| DaggerError::Config {
-        path: cfg.rollouts.clone(),
-        message: e.to_string(),
-    })?;
     for round in 1..=last {
         let beta = cfg.beta[round as usize - 1];
         on_event(DaggerEvent::Round {

@@ -234,3 +234,23 @@ fn every_committed_dagger_config_parses_with_its_train_and_rollout_configs() {
     }
     assert!(n >= 1);
 }
+
+#[test]
+fn a_bad_rollout_config_or_round_override_is_refused_before_round_zero_trains() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut cfg = config(dir.path());
+    cfg.round_overrides = vec!["optim.no_such_key=1".into()];
+    let out = dir.path().join("dagger");
+    let e = run(&cfg, &out, &never(), &mut |_| {})
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("train.toml"), "{e}");
+    assert!(!round_dir(&cfg, &out, 0).exists(), "round 0 did not start");
+    let mut cfg = config(dir.path());
+    cfg.rollouts = dir.path().join("missing.toml");
+    let e = run(&cfg, &out, &never(), &mut |_| {})
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("missing.toml"), "{e}");
+    assert!(!round_dir(&cfg, &out, 0).exists(), "round 0 did not start");
+}
