@@ -10,7 +10,7 @@ TRAIN_HOUSES ?= 8
 VAL_HOUSES ?= 2
 TEST_HOUSES ?= 10
 
-.PHONY: all build scenes datagen train train-variants train-long data-houses32 train-houses32 train-pointer train-dagger train-dagger2 dagger dagger-feedback eval eval-baselines eval-rpf report trajectories \
+.PHONY: all build scenes datagen train train-variants train-long data-houses32 train-houses32 train-pointer train-dagger train-dagger2 dagger dagger-feedback dagger-localize eval eval-baselines eval-rpf report trajectories \
 	paper paper-data paper-train test lint fmt bench clean-data
 
 all: scenes datagen train eval report trajectories
@@ -96,6 +96,11 @@ dagger-feedback: scenes
 	$(RPF) datagen --config configs/datagen/houses32-stay.toml
 	$(RPF) datagen --config configs/datagen/default-val.toml
 	$(RPF) dagger --config configs/dagger/houses32-feedback.toml --out runs/feedback
+
+dagger-localize: scenes
+	$(RPF) datagen --config configs/datagen/houses32-stay.toml
+	$(RPF) datagen --config configs/datagen/default-val.toml
+	$(RPF) dagger --config configs/dagger/houses32-localize.toml --out runs/localize
 
 # Evaluation on the committed frozen manifests (test houses are regenerated
 # from their seeds where missing and checked by content hash). Each

@@ -161,6 +161,17 @@ pub struct ModelConfig {
     /// config when off, like `clamp_pointer`.
     #[serde(default, skip_serializing_if = "is_false")]
     pub previous_action: bool,
+    /// Localise the pointer by the view (not in the paper): at each step the
+    /// pointer is the expected memory index under softmax_j(s(phi(O_t),
+    /// phi(M_j)) - lambda |j - c_t|), a learned match between the
+    /// observation and each memory entry plus a prior around the predicted
+    /// position c_t (the last pointer plus the learned increment), and the
+    /// read-out uses those weights. The pointer then waits where the view
+    /// says the robot is instead of dead-reckoning one step per action.
+    /// Needs a pointer variant with visual memory; off by default and left
+    /// out of the serialised config when off, like `clamp_pointer`.
+    #[serde(default, skip_serializing_if = "is_false")]
+    pub localize: bool,
 }
 
 fn is_false(b: &bool) -> bool {
@@ -184,6 +195,7 @@ impl Default for ModelConfig {
             seed: 0,
             clamp_pointer: false,
             previous_action: false,
+            localize: false,
         }
     }
 }
@@ -272,6 +284,12 @@ impl ModelConfig {
             return bad(
                 "previous_action needs a controller; the nearest-neighbour variant has none".into(),
             );
+        }
+        if self.localize && !(self.variant.uses_pointer() && self.variant.uses_visual_memory()) {
+            return bad(format!(
+                "localize needs a pointer over visual memory; the {} variant has none",
+                self.variant
+            ));
         }
         Ok(())
     }

@@ -328,6 +328,55 @@ impl NearestNeighbour {
     }
 }
 
+/// The pointer's visual localisation (model option `localize`): a learned
+/// match between the observation and every memory entry, and the slope of
+/// the prior that keeps the pointer near where the controller expects the
+/// robot to be.
+#[derive(Module, Debug)]
+pub struct Localizer {
+    query: Linear,
+    key: Linear,
+    /// Log of the match's inverse temperature.
+    log_scale: Param<Tensor<1>>,
+    /// Log of the prior's slope lambda (logit per memory step of distance).
+    log_slope: Param<Tensor<1>>,
+}
+
+impl Localizer {
+    fn new(config: &ModelConfig, init: &Init<'_>) -> Self {
+        let f = config.feature_dim;
+        Self {
+            query: init.linear("localize.query", f, f, Gain::Linear, true),
+            key: init.linear("localize.key", f, f, Gain::Linear, true),
+            log_scale: init.constant("localize.log_scale", 0.0, 1),
+            log_slope: init.constant("localize.log_slope", 0.0, 1),
+        }
+    }
+
+    /// Match scores of `obs [B, T, F]` against the memory keys `[B, J, F]`:
+    /// `[B, T, J]`.
+    fn scores(&self, keys: &Tensor<3>, obs: Tensor<3>) -> Tensor<3> {
+        let [_, _, f] = obs.dims();
+        let q = self.query.forward(obs);
+        let scale = self.log_scale.val().exp().reshape([1, 1, 1]) / (f as f32).sqrt();
+        q.matmul(keys.clone().swap_dims(1, 2)) * scale
+    }
+
+    /// Read-out weights `[B, J]` of one step: softmax over the valid memory
+    /// steps of the match `scores [B, J]` minus lambda |j - centre|.
+    fn weights(
+        &self,
+        scores: Tensor<2>,
+        centre: Tensor<2>,
+        index: &Tensor<2>,
+        mask: Tensor<2>,
+    ) -> Tensor<2> {
+        let slope = self.log_slope.val().exp().reshape([1, 1]);
+        let prior = (index.clone() - centre).abs() * slope;
+        softmax(scores - prior + (mask - 1.0) * MASKED, 1)
+    }
+}
+
 /// The RPF network and its comparison variants (one struct; the modules a
 /// variant does not use are absent).
 #[derive(Module, Debug)]
@@ -338,6 +387,7 @@ pub struct RpfModel {
     encoder: Option<Encoder>,
     policy: Option<Policy>,
     nn: Option<NearestNeighbour>,
+    localizer: Option<Localizer>,
     #[module(skip)]
     config: ModelConfig,
 }
@@ -356,6 +406,8 @@ pub(crate) struct EncodedMemory {
     /// Nearest neighbour: `[B, J, F]` keys and `[B, J, 4]` action votes.
     keys: Option<Tensor<3>>,
     votes: Option<Tensor<3>>,
+    /// Localising models: `[B, J, F]` the memory's match keys.
+    match_keys: Option<Tensor<3>>,
 }
 
 /// The recurrent state carried from one observation to the next.
@@ -436,6 +488,7 @@ impl RpfModel {
             encoder: matches!(v, Variant::PlainGru).then(|| Encoder::new(config, &init)),
             policy: (!nn).then(|| Policy::new(config, &init)),
             nn: nn.then(|| NearestNeighbour::new(config, &init)),
+            localizer: config.localize.then(|| Localizer::new(config, &init)),
             config: config.clone(),
         })
     }
@@ -524,7 +577,11 @@ impl RpfModel {
             context: None,
             keys: None,
             votes: None,
+            match_keys: None,
         };
+        if let (Some(localizer), Some(f)) = (&self.localizer, &features) {
+            memory.match_keys = Some(localizer.key.forward(f.clone()));
+        }
         if let Some(nn) = &self.nn {
             let features = features.expect("nearest neighbour has visual memory");
             memory.keys = Some(nn.key.forward(features));
@@ -576,21 +633,46 @@ impl RpfModel {
         })
     }
 
+    /// The localising models' match scores of observation features
+    /// `[B, T, F]` against the memory: `[B, T, J]` (None for other models).
+    pub(crate) fn match_scores(&self, memory: &EncodedMemory, obs: Tensor<3>) -> Option<Tensor<3>> {
+        match (&self.localizer, &memory.match_keys) {
+            (Some(localizer), Some(keys)) => Some(localizer.scores(keys, obs)),
+            _ => None,
+        }
+    }
+
     /// One controller step. `obs_pre [B, P]` is [`Self::observation_input`]
-    /// of phi(O_t). Returns logits `[B, 4]`, the pointer eta_t `[B, 1]` and
-    /// the increment `[B, 1]`; advances `state`.
+    /// of phi(O_t), `scores [B, J]` its [`Self::match_scores`] for a
+    /// localising model. Returns logits `[B, 4]`, the pointer eta_t `[B, 1]`
+    /// and the increment `[B, 1]`; advances `state`.
     pub(crate) fn policy_step(
         &self,
         memory: &EncodedMemory,
         state: &mut PolicyState,
         obs_pre: Tensor<2>,
+        scores: Option<Tensor<2>>,
     ) -> (Tensor<2>, Tensor<2>, Tensor<2>) {
         let policy = self.policy.as_ref().expect("policy present");
         let v = self.variant();
         let [b, _] = obs_pre.dims();
         let pre = match (&memory.psi, &memory.context) {
             (Some(psi), _) => {
-                let w = read_weights_with(state.eta.clone(), &memory.index, memory.mask.clone());
+                let w = match (&self.localizer, scores) {
+                    (Some(localizer), Some(scores)) => {
+                        // The predicted position is the prior's centre; the
+                        // pointer of this step is where the view puts it.
+                        let w = localizer.weights(
+                            scores,
+                            state.eta.clone(),
+                            &memory.index,
+                            memory.mask.clone(),
+                        );
+                        state.eta = (w.clone() * memory.index.clone()).sum_dim(1);
+                        w
+                    }
+                    _ => read_weights_with(state.eta.clone(), &memory.index, memory.mask.clone()),
+                };
                 let [_, j] = w.dims();
                 let [_, _, d] = psi.dims();
                 let mu = w.reshape([b, 1, j]).matmul(psi.clone()).reshape([b, d]);
@@ -651,16 +733,21 @@ impl RpfModel {
             };
         }
         let pre = self
-            .observation_input(obs, batch.feedback.clone())
+            .observation_input(obs.clone(), batch.feedback.clone())
             .expect("policy present");
         let [_, _, p] = pre.dims();
+        let scores = self.match_scores(&memory, obs);
+        let j = batch.memory.memory_len;
         let mut state = self.initial_state(b, &device);
         let mut logits = Vec::with_capacity(t);
         let mut etas = Vec::with_capacity(t);
         let mut increments = Vec::with_capacity(t);
         for s in 0..t {
             let obs_pre = pre.clone().narrow(1, s, 1).reshape([b, p]);
-            let (l, e, i) = self.policy_step(&memory, &mut state, obs_pre);
+            let step_scores = scores
+                .as_ref()
+                .map(|x| x.clone().narrow(1, s, 1).reshape([b, j]));
+            let (l, e, i) = self.policy_step(&memory, &mut state, obs_pre, step_scores);
             logits.push(l);
             etas.push(e);
             increments.push(i);

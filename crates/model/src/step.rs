@@ -177,11 +177,19 @@ impl Controller<'_> {
             let zeros = Tensor::<2>::zeros([b, 1], &self.device);
             (l.reshape([b, NUM_ACTIONS]), zeros.clone(), zeros)
         } else {
+            let scores = self
+                .model
+                .match_scores(&self.memory, features.clone().reshape([b, 1, f]))
+                .map(|s| {
+                    let [_, _, j] = s.dims();
+                    s.reshape([b, j])
+                });
             let pre = self
                 .model
                 .observation_input(features, feedback)
                 .expect("non-nearest-neighbour variants have a policy");
-            self.model.policy_step(&self.memory, &mut self.state, pre)
+            self.model
+                .policy_step(&self.memory, &mut self.state, pre, scores)
         };
         self.steps += 1;
         let probabilities = host(softmax(logits.clone(), 1))?;

@@ -24,6 +24,7 @@ fn tiny(variant: Variant) -> ModelConfig {
         seed: 7,
         clamp_pointer: false,
         previous_action: false,
+        localize: false,
     }
 }
 
@@ -674,4 +675,147 @@ fn previous_action_feedback_is_the_same_step_wise_and_batched_and_is_used() {
         off.get("previous_action").is_none(),
         "older configs keep their bytes"
     );
+}
+
+fn localising(v: Variant, previous_action: bool) -> ModelConfig {
+    ModelConfig {
+        localize: true,
+        clamp_pointer: true,
+        previous_action,
+        ..tiny(v)
+    }
+}
+
+#[test]
+fn a_localised_pointer_is_the_same_step_wise_and_batched_and_follows_the_view() {
+    let mut batch = synthetic_batch(&SyntheticSpec {
+        references: 2,
+        homing_every: 3,
+        seed: 5,
+        ..SyntheticSpec::new(16, 16, 4, 6, 9)
+    })
+    .unwrap();
+    let (b, t) = (4, 9);
+    for v in [
+        Variant::Rpf,
+        Variant::NoRecurrence,
+        Variant::ConstantIncrement,
+    ] {
+        for previous_action in [false, true] {
+            let what = format!("{v} previous_action={previous_action}");
+            let model = RpfModel::new(&localising(v, previous_action), &plain()).unwrap();
+            let tensors = model.prepare(&batch).unwrap();
+            let out = model.forward(&tensors);
+            let (logits, eta) = (host(out.logits), host(out.eta));
+            // The pointer is a mean of valid memory indices: inside the memory.
+            for e in 0..b {
+                let (m, j) = (&batch.memory, batch.memory.memory_len);
+                let r = m.reference_index[e];
+                let valid = m.memory_mask[r * j..(r + 1) * j]
+                    .iter()
+                    .filter(|&&x| x)
+                    .count();
+                let last = (valid - 1) as f32;
+                for s in 0..t {
+                    let x = eta[e * t + s];
+                    assert!((0.0..=last + 1e-4).contains(&x), "{what}: eta {x} > {last}");
+                }
+            }
+            let mut ctl = model.controller(&batch.memory).unwrap();
+            for s in 0..t {
+                let obs = observations_at(&batch, b, t, s);
+                let previous: Vec<u8> = (0..b)
+                    .map(|e| batch.actions[e * t + s.max(1) - 1])
+                    .collect();
+                let step = ctl.step(&obs, (s > 0).then_some(&previous[..])).unwrap();
+                for e in 0..b {
+                    let k = e * t + s;
+                    assert_close(
+                        &step.logits[e * 4..e * 4 + 4],
+                        &logits[k * 4..k * 4 + 4],
+                        1e-4,
+                        &what,
+                    );
+                    assert_close(&step.eta[e..=e], &eta[k..=k], 1e-4, &what);
+                }
+            }
+            // Other views put the pointer elsewhere, from the first step on.
+            let saved = batch.observations.clone();
+            batch
+                .observations
+                .iter_mut()
+                .for_each(|p| *p = p.wrapping_mul(7).wrapping_add(31));
+            let other = host(model.forward(&model.prepare(&batch).unwrap()).eta);
+            batch.observations = saved;
+            assert_ne!(
+                other[0], eta[0],
+                "{what}: the first pointer depends on the view"
+            );
+        }
+    }
+    for v in [
+        Variant::NoVisualMemory,
+        Variant::PlainGru,
+        Variant::NearestNeighbour,
+    ] {
+        let e = RpfModel::new(&localising(v, false), &plain()).unwrap_err();
+        assert!(e.to_string().contains("localize"), "{v}: {e}");
+    }
+    let off = serde_json::to_value(tiny(Variant::Rpf)).unwrap();
+    assert!(
+        off.get("localize").is_none(),
+        "older configs keep their bytes"
+    );
+}
+
+#[test]
+fn a_localised_pointer_gets_gradients_and_learns_to_point() {
+    let batch = ragged_batch();
+    let mut model = RpfModel::new(&localising(Variant::Rpf, true), &autodiff()).unwrap();
+    let t = model.prepare(&batch).unwrap();
+    let loss = model.loss(&model.forward(&t), &t).unwrap();
+    let grads = loss.loss.backward();
+    let mut check = GradCheck {
+        grads: &grads,
+        path: Vec::new(),
+        missing: Vec::new(),
+        seen: Vec::new(),
+    };
+    model.visit(&mut check);
+    for p in [
+        "localize.query.weight",
+        "localize.key.weight",
+        "localize.log_scale",
+        "localize.log_slope",
+    ] {
+        let name = p.replace("localize", "localizer");
+        assert!(check.seen.contains(&name), "{name} in {:?}", check.seen);
+    }
+    assert!(
+        check.missing.is_empty(),
+        "no gradient for {:?}",
+        check.missing
+    );
+    // Pointer supervision alone moves the pointer to its targets: a target
+    // that goes back and forth, which dead reckoning cannot follow.
+    let [b, steps] = model.forward(&t).eta.dims();
+    let target: Vec<f32> = (0..b * steps)
+        .map(|k| [0.0, 1.0, 2.0, 1.0, 0.0, 1.0, 2.0, 3.0][(k % steps) % 8])
+        .collect();
+    let mut optimizer = adam();
+    let mut first = None;
+    let mut last = f32::INFINITY;
+    for _ in 0..150 {
+        let tensors = model.prepare(&batch).unwrap();
+        let output = model.forward(&tensors);
+        let loss = model
+            .pointer_loss(&output, &tensors, target.clone())
+            .unwrap();
+        last = host(loss.clone())[0];
+        first.get_or_insert(last);
+        let grads = GradientsParams::from_grads(loss.backward(), &model);
+        model = optimizer.step(3e-3, model, grads);
+    }
+    let first = first.unwrap();
+    assert!(last < 0.2 * first, "pointer loss {first} -> {last}");
 }
