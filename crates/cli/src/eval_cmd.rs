@@ -38,6 +38,37 @@ enum EvalCommand {
         #[arg(long, default_value_t = 64)]
         resolution: u32,
     },
+    /// Sample a suite's episodes on your own scene directories (each with a
+    /// scene.toml, see `rpf scenes init`) and write its manifest, which
+    /// `rpf eval run` replays like the built-in ones.
+    FreezeScenes {
+        /// Suite name (the manifest is <out>/<name>.json).
+        #[arg(long)]
+        name: String,
+        /// A scene directory; repeat for several.
+        #[arg(long = "scene", required = true)]
+        scenes: Vec<PathBuf>,
+        /// Tasks: follow, home, or both.
+        #[arg(long, default_value = "both", value_parser = parse_tasks)]
+        task: TaskSet,
+        /// Settings: `base` (n = 0.2, J = 30), `noise=N` (actuation noise) or
+        /// `r=R` (execution world variant, demonstrations at 0.5); repeat
+        /// or separate with commas for several.
+        #[arg(long = "setting", default_value = "base", value_delimiter = ',', value_parser = parse_setting)]
+        settings: Vec<(freeze::Axis, f64)>,
+        /// Episodes per scene, task and setting.
+        #[arg(long, default_value_t = 20)]
+        episodes_per_scene: usize,
+        /// Seed of the episode sampling.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Directory of eval manifests.
+        #[arg(long, default_value = "manifests/eval")]
+        out: PathBuf,
+        /// Observation camera width and height.
+        #[arg(long, default_value_t = 64)]
+        resolution: u32,
+    },
     /// Replay a manifest with a policy and write its results.
     Run {
         /// Eval manifest.
@@ -103,6 +134,42 @@ enum EvalCommand {
     },
 }
 
+/// The tasks of `--task`.
+#[derive(Clone, Debug)]
+struct TaskSet(Vec<rpf_sim::episode::Task>);
+
+fn parse_tasks(s: &str) -> Result<TaskSet, String> {
+    use rpf_sim::episode::Task;
+    match s {
+        "both" => Ok(TaskSet(vec![Task::Follow, Task::Home])),
+        t => t.parse::<Task>().map(|t| TaskSet(vec![t])),
+    }
+}
+
+fn parse_setting(s: &str) -> Result<(freeze::Axis, f64), String> {
+    let value = |v: &str| {
+        v.parse::<f64>()
+            .ok()
+            .filter(|x| x.is_finite())
+            .ok_or_else(|| format!("setting {s:?}: {v:?} is not a number"))
+    };
+    match s.split_once('=') {
+        None if s == "base" => Ok((freeze::Axis::Base, 0.0)),
+        Some(("noise", v)) => Ok((freeze::Axis::Noise, value(v)?)),
+        Some(("r", v)) => {
+            let r = value(v)?;
+            if (0.0..=1.0).contains(&r) {
+                Ok((freeze::Axis::WorldChange, r))
+            } else {
+                Err(format!("setting {s:?}: r must lie in [0, 1]"))
+            }
+        }
+        _ => Err(format!(
+            "unknown setting {s:?} (expected base, noise=N or r=R)"
+        )),
+    }
+}
+
 #[allow(clippy::print_stdout)]
 fn freeze_one(
     spec: &freeze::SuiteSpec,
@@ -143,6 +210,60 @@ pub fn run(args: EvalArgs) -> Result<()> {
             for spec in suite.specs() {
                 freeze_one(&spec, &out, &scenes, resolution)?;
             }
+        }
+        EvalCommand::FreezeScenes {
+            name,
+            scenes,
+            task,
+            settings,
+            episodes_per_scene,
+            seed,
+            out,
+            resolution,
+        } => {
+            if name.is_empty() || name.contains(['/', '\\']) {
+                anyhow::bail!("suite name {name:?} must be non-empty, without slashes");
+            }
+            let mut all = Vec::new();
+            for &t in &task.0 {
+                for &(axis, v) in &settings {
+                    all.push((t, axis, v));
+                }
+            }
+            let suite = freeze::SceneSuite {
+                description: format!(
+                    "{} episode(s) per scene and setting on {} user scene(s): {}",
+                    episodes_per_scene,
+                    scenes.len(),
+                    scenes
+                        .iter()
+                        .map(|d| d.display().to_string())
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ),
+                name,
+                settings: all,
+                episodes_per_scene,
+                seed,
+            };
+            let camera = Camera {
+                width: resolution,
+                height: resolution,
+                ..Camera::default()
+            };
+            let m = freeze::freeze_scenes(&suite, &scenes, &camera)
+                .with_context(|| format!("freezing suite {}", suite.name))?;
+            let path = out.join(format!("{}.json", suite.name));
+            m.write(&path)
+                .with_context(|| format!("writing {}", path.display()))?;
+            println!(
+                "{}: {} episodes in {} settings on {} scenes -> {}",
+                suite.name,
+                m.episodes.len(),
+                m.settings.len(),
+                m.scenes.len(),
+                path.display()
+            );
         }
         EvalCommand::Run {
             manifest,

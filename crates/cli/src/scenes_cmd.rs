@@ -40,6 +40,25 @@ enum ScenesCommand {
         #[arg(long)]
         scene: PathBuf,
     },
+    /// Write a scene.toml for a directory holding an OBJ + MTL (units, up
+    /// axis, floor and removable furniture guessed from the OBJ and stated
+    /// as comments), check that the scene loads and print its floor and
+    /// navigable area.
+    Init {
+        /// Scene directory (with the OBJ, its MTL and textures).
+        #[arg(long)]
+        scene: PathBuf,
+        /// The OBJ file, relative to the directory (default: the only .obj
+        /// file in it).
+        #[arg(long)]
+        obj: Option<String>,
+        /// Scene id (default: the directory's name).
+        #[arg(long)]
+        id: Option<String>,
+        /// Replace an existing scene.toml.
+        #[arg(long)]
+        force: bool,
+    },
     /// Print a scene's content hash.
     Hash {
         /// Scene directory.
@@ -173,14 +192,70 @@ pub fn run(args: ScenesArgs) -> Result<()> {
                 "bounds:       [{:.2}, {:.2}] x [{:.2}, {:.2}] m",
                 s.bounds.min[0], s.bounds.max[0], s.bounds.min[1], s.bounds.max[1]
             );
+            let spawn = match s.meta.spawn {
+                Some(sp) => format!(
+                    "[{:.2}, {:.2}] x [{:.2}, {:.2}] m",
+                    sp.min[0], sp.max[0], sp.min[1], sp.max[1]
+                ),
+                None => "anywhere on the navigable floor".to_string(),
+            };
+            println!("spawn:        {spawn}");
             let cfg = NavConfig::default();
+            let mut warnings = Vec::new();
             for r in [0.1, 0.5, 0.9] {
                 let g = NavGrid::build(&s, &s.variant(r), &cfg);
+                let d = rpf_scenes::diagnose_grid(&s, &g);
+                let floor = match (d.floor_m2, d.navigable_share()) {
+                    (Some(f), Some(share)) => {
+                        format!("floor {f:.1} m^2, {:.0} % of it navigable", 100.0 * share)
+                    }
+                    _ => "no floor surface".to_string(),
+                };
                 println!(
-                    "free area:    {:.1} m^2 at r = {r} ({} objects present)",
-                    g.free_count() as f64 * cfg.cell * cfg.cell,
+                    "r = {r}:      navigable {:.1} m^2, {floor}, {} open component(s), {:.1} m^2 open but unreachable ({} objects present)",
+                    d.navigable_m2,
+                    d.components,
+                    d.unreachable_m2,
                     s.variant(r).count()
                 );
+                for w in d.warnings {
+                    if !warnings.contains(&w) {
+                        warnings.push(w);
+                    }
+                }
+            }
+            for w in &warnings {
+                println!("warning:      {w}");
+            }
+        }
+        ScenesCommand::Init {
+            scene,
+            obj,
+            id,
+            force,
+        } => {
+            let (proposal, s) =
+                rpf_scenes::init::init(&scene, obj.as_deref(), id.as_deref(), force)
+                    .with_context(|| format!("initialising scene {}", scene.display()))?;
+            for n in &proposal.notes {
+                println!("guess:        {n}");
+            }
+            println!(
+                "wrote:        {}",
+                scene.join(rpf_scenes::format::SIDECAR).display()
+            );
+            let d = rpf_scenes::diagnose(&s, 1.0);
+            let floor = d.floor_m2.map_or("no floor surface".to_string(), |f| {
+                format!("floor {f:.1} m^2")
+            });
+            println!(
+                "loads:        {} objects ({} removable), {floor}, navigable {:.1} m^2",
+                s.objects.len(),
+                s.objects.iter().filter(|o| o.removable).count(),
+                d.navigable_m2
+            );
+            for w in &d.warnings {
+                println!("warning:      {w}");
             }
         }
         ScenesCommand::Hash { scene } => {

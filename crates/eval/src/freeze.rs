@@ -16,7 +16,8 @@ use rpf_sim::episode::{ClearanceBucket, EpisodeConfig, Sampler, Task, default_st
 use rpf_sim::world::World;
 
 use crate::error::EvalError;
-use crate::manifest::{Axis, EVAL_FORMAT, EvalEpisode, EvalManifest, SceneEntry, Setting};
+pub use crate::manifest::Axis;
+use crate::manifest::{EVAL_FORMAT, EvalEpisode, EvalManifest, SceneEntry, Setting};
 
 /// Base reference length.
 pub const BASE_J: u32 = 30;
@@ -248,6 +249,145 @@ fn round_episode(ep: &mut rpf_sim::episode::Episode) {
     ep.min_clearance = r(ep.min_clearance);
 }
 
+/// Whether a sampled (rounded) episode replays: the goal point is free in
+/// the execution world (the replay measures geodesic distances to it; a
+/// changed world may have put furniture on it while the goal region stays
+/// reachable) and reachable from the rounded start.
+fn replayable(exec: &World, ep: &rpf_sim::episode::Episode) -> bool {
+    let goal = (ep.goal.x, ep.goal.y);
+    exec.geodesic_field(goal).is_ok()
+        && exec
+            .cost_field(goal)
+            .ok()
+            .is_some_and(|f| exec.expert(&f).is_ok_and(|x| x.value(&ep.start).is_some()))
+}
+
+/// A suite over a user's own scene directories (`rpf eval freeze-scenes`).
+#[derive(Clone, Debug, PartialEq)]
+pub struct SceneSuite {
+    /// Name (also the manifest's file stem).
+    pub name: String,
+    /// What it measures.
+    pub description: String,
+    /// Settings: (task, axis, value), as in the built-in suites.
+    pub settings: Vec<(Task, Axis, f64)>,
+    /// Episodes per scene and setting.
+    pub episodes_per_scene: usize,
+    /// Seed of the episode sampling.
+    pub seed: u64,
+}
+
+/// Freeze a suite over scene directories the user made: every scene gets
+/// `episodes_per_scene` episodes of every setting, sampled from seeds
+/// derived from the suite's seed, setting, scene and attempt (the same
+/// inputs give the same manifest). The manifest records each directory as
+/// given, so `rpf eval run` finds the scenes there and checks their hashes.
+pub fn freeze_scenes(
+    suite: &SceneSuite,
+    dirs: &[std::path::PathBuf],
+    camera: &Camera,
+) -> Result<EvalManifest, EvalError> {
+    let fail = |message: String| EvalError::Freeze {
+        suite: suite.name.clone(),
+        message,
+    };
+    if dirs.is_empty() {
+        return Err(fail("no scene directories given".into()));
+    }
+    if suite.settings.is_empty() || suite.episodes_per_scene == 0 {
+        return Err(fail("no settings or no episodes per scene".into()));
+    }
+    let mut scenes: Vec<Scene> = Vec::with_capacity(dirs.len());
+    for d in dirs {
+        let s = rpf_scenes::load_scene(d)?;
+        if let Some(other) = scenes.iter().find(|o| o.meta.id == s.meta.id) {
+            return Err(fail(format!(
+                "scene id {:?} of {} is also the id of {}; ids must differ (`id` in scene.toml)",
+                s.meta.id,
+                d.display(),
+                other
+                    .dir
+                    .as_ref()
+                    .map_or("another scene".into(), |p| p.display().to_string())
+            )));
+        }
+        scenes.push(s);
+    }
+    let mut settings = Vec::new();
+    let mut episodes = Vec::new();
+    for (si, &(task, axis, v)) in suite.settings.iter().enumerate() {
+        settings.push(Setting {
+            label: setting_label(axis, v),
+            task,
+            axis,
+            value: v,
+        });
+        let cfg = episode_config(task, axis, v);
+        for (h, scene) in scenes.iter().enumerate() {
+            let demo = World::build(scene, cfg.demo_r);
+            let exec = World::build(scene, cfg.exec_r);
+            let mut sampler = Sampler::new(&demo, &exec, cfg)?;
+            let mut got = 0usize;
+            let mut last = String::new();
+            let limit = suite.episodes_per_scene * 20 + 100;
+            for attempt in 0..limit {
+                if got == suite.episodes_per_scene {
+                    break;
+                }
+                let seed = Stream::derive(
+                    "rpf-eval freeze scenes v1",
+                    &[suite.seed, si as u64, h as u64, attempt as u64],
+                )
+                .next_u64();
+                match sampler.sample(seed) {
+                    Ok((mut ep, _)) => {
+                        round_episode(&mut ep);
+                        if replayable(&exec, &ep) {
+                            episodes.push(EvalEpisode {
+                                setting: si,
+                                episode: ep,
+                            });
+                            got += 1;
+                        }
+                    }
+                    Err(e @ rpf_sim::error::SimError::SamplingFailed { .. }) => {
+                        last = e.to_string();
+                    }
+                    Err(e) => return Err(e.into()),
+                }
+            }
+            if got < suite.episodes_per_scene {
+                return Err(fail(format!(
+                    "setting {} gave {got} of {} episodes on scene {} in {limit} attempts (last failure: {last})",
+                    setting_label(axis, v),
+                    suite.episodes_per_scene,
+                    scene.meta.id
+                )));
+            }
+        }
+    }
+    let scenes = scenes
+        .iter()
+        .zip(dirs)
+        .map(|(s, d)| SceneEntry {
+            id: s.meta.id.clone(),
+            split: s.meta.split,
+            hash: s.content_hash,
+            generator: s.meta.generator.clone(),
+            dir: Some(d.clone()),
+        })
+        .collect();
+    Ok(EvalManifest {
+        format: EVAL_FORMAT,
+        name: suite.name.clone(),
+        description: suite.description.clone(),
+        camera: camera.clone(),
+        scenes,
+        settings,
+        episodes,
+    })
+}
+
 /// Freeze a suite: generate (or load) its houses of `spec.split` under
 /// `scenes_root` and sample its episodes. Deterministic.
 pub fn freeze(
@@ -334,13 +474,7 @@ pub fn freeze(
                     // furniture on it while the goal region stays
                     // reachable); and it replays the rounded poses, so
                     // check reachability on those.
-                    let exec = &worlds[&(h, rkey(cfg.exec_r))];
-                    let goal = (ep.goal.x, ep.goal.y);
-                    let reachable = exec.geodesic_field(goal).is_ok()
-                        && exec.cost_field(goal).ok().is_some_and(|f| {
-                            exec.expert(&f).is_ok_and(|x| x.value(&ep.start).is_some())
-                        });
-                    if !reachable {
+                    if !replayable(&worlds[&(h, rkey(cfg.exec_r))], &ep) {
                         continue;
                     }
                     episodes.push(EvalEpisode {
@@ -360,6 +494,7 @@ pub fn freeze(
             split: s.meta.split,
             hash: s.content_hash,
             generator: s.meta.generator.clone(),
+            dir: None,
         })
         .collect();
     let _ = format::FORMAT_VERSION;

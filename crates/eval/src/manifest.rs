@@ -32,6 +32,12 @@ pub struct SceneEntry {
     /// For generated houses: how to regenerate it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub generator: Option<GeneratorInfo>,
+    /// For a user's scene (`rpf eval freeze-scenes`): the directory it was
+    /// frozen from, as given (a relative path is relative to where `rpf
+    /// eval run` runs). Replays look there first, then under the scenes
+    /// root as `<split>/<id>`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dir: Option<std::path::PathBuf>,
 }
 
 /// What is varied across the settings of a suite.

@@ -9,15 +9,20 @@ use rpf_scenes::{Scene, format, house, load_scene};
 use crate::error::EvalError;
 use crate::manifest::{EvalManifest, SceneEntry};
 
-/// Find a manifest scene under `root/<split>/<id>/`, or regenerate it from
-/// its generator seed when it is not on disk (writing it there), and check
-/// its content hash. A scene whose hash differs is refused, naming it.
+/// Find a manifest scene in the directory it was frozen from (user scenes)
+/// or under `root/<split>/<id>/`, or regenerate it from its generator seed
+/// when it is not on disk (writing it there), and check its content hash.
+/// A scene whose hash differs is refused, naming it.
 pub fn resolve_scene(
     entry: &SceneEntry,
     root: &Path,
     manifest_path: &Path,
 ) -> Result<Scene, EvalError> {
-    let dir: PathBuf = root.join(entry.split.as_str()).join(&entry.id);
+    let under_root: PathBuf = root.join(entry.split.as_str()).join(&entry.id);
+    let dir = match &entry.dir {
+        Some(d) if d.is_dir() => d.clone(),
+        _ => under_root,
+    };
     let mismatch = |found: String| EvalError::SceneMismatch {
         scene: entry.id.clone(),
         expected: entry.hash.to_hex(),
@@ -35,9 +40,14 @@ pub fn resolve_scene(
         return Err(EvalError::Invalid {
             what: "eval manifest",
             message: format!(
-                "scene {:?} is not in {} and has no generator seed to rebuild it from",
+                "scene {:?} is not in {}{} and has no generator seed to rebuild it from",
                 entry.id,
-                dir.display()
+                dir.display(),
+                entry
+                    .dir
+                    .as_ref()
+                    .map(|d| format!(" nor in {}", d.display()))
+                    .unwrap_or_default()
             ),
             path: manifest_path.to_path_buf(),
         });

@@ -88,6 +88,14 @@ pub enum SceneError {
         /// The sidecar file.
         path: PathBuf,
     },
+    /// `rpf scenes init` cannot propose a sidecar for a directory.
+    #[error("cannot write a scene sidecar: {message}: {}", path.display())]
+    Init {
+        /// The scene directory or file concerned.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
     /// A procedurally generated house failed its own checks.
     #[error("house generation failed for seed {seed}: {message}")]
     Generation {

@@ -11,15 +11,18 @@
 //!   dev-dependency on the crate itself.
 
 pub mod bench;
+pub mod diagnose;
 pub mod error;
 pub mod format;
 pub mod house;
+pub mod init;
 pub mod mesh;
 pub mod nav;
 pub mod render;
 #[cfg(feature = "testing")]
 pub mod testing;
 
+pub use diagnose::{Diagnosis, diagnose, diagnose_grid};
 pub use error::SceneError;
 pub use format::{SceneFiles, SceneMeta, Split, content_hash, load_scene};
 pub use mesh::{Aabb, Material, ObjectMask, Scene, SceneObject, Texture, Triangle};

@@ -169,6 +169,17 @@ pub struct Scene {
     pub bounds: Aabb,
 }
 
+impl Scene {
+    /// Where robots may be placed: the sidecar's spawn region, or the
+    /// scene's top-down bounds when it names none.
+    pub fn spawn_region(&self) -> crate::format::SpawnRegion {
+        self.meta.spawn.unwrap_or(crate::format::SpawnRegion {
+            min: [f64::from(self.bounds.min[0]), f64::from(self.bounds.min[1])],
+            max: [f64::from(self.bounds.max[0]), f64::from(self.bounds.max[1])],
+        })
+    }
+}
+
 /// Which objects exist in one world variant.
 #[derive(Clone, Debug, PartialEq, Eq, Hash)]
 pub struct ObjectMask(pub Vec<bool>);

@@ -5,9 +5,17 @@
 //! between just above the floor (`z_min`) and the robot's height (`z_max`).
 //! A Euclidean distance transform gives each cell its clearance (distance to
 //! the nearest obstacle); cells closer than the robot radius are blocked.
-//! Of the remaining cells, the navigable space is the 4-connected component
-//! with the most cells inside the scene's spawn region: the inside of the
-//! house, not the space outside its walls or pockets inside furniture.
+//! Floors decide what is walkable: where the scene has floor surfaces
+//! (upward-facing faces within a step of z = 0), a cell with no floor under
+//! its centre is an obstacle, after gaps narrower than
+//! [`NavConfig::floor_gap`] (door thresholds between two room floors) are
+//! closed; so the outside of a house, a stairwell hole or the space past an
+//! open terrace edge are never navigable. Of the remaining cells, the
+//! navigable space is the 4-connected component with the most cells inside
+//! the scene's spawn region (the whole grid when the sidecar names none):
+//! the inside of the house, not pockets inside furniture. Scenes without any
+//! floor surface keep the older rule (the outside is the component that
+//! touches the grid border, and is never chosen).
 
 use rpf_core::{Pose, Stream};
 use serde::{Deserialize, Serialize};
@@ -27,6 +35,25 @@ pub struct NavConfig {
     pub robot_radius: f64,
     /// Extra border around the scene bounds (m).
     pub margin: f64,
+    /// Floorless gaps narrower than this (m) between floor surfaces are
+    /// closed (morphological closing with a disc of half this diameter):
+    /// the strip under a door opening when each room's floor ends at its
+    /// walls. Holes and edges wider than this stay obstacles.
+    #[serde(default = "default_floor_gap")]
+    pub floor_gap: f64,
+    /// Cut the grid to the scene's floor (cells without floor are
+    /// obstacles). On by default; off gives the older grid, in which only
+    /// geometry is an obstacle.
+    #[serde(default = "default_use_floor")]
+    pub use_floor: bool,
+}
+
+fn default_use_floor() -> bool {
+    true
+}
+
+fn default_floor_gap() -> f64 {
+    0.4
 }
 
 impl Default for NavConfig {
@@ -37,6 +64,8 @@ impl Default for NavConfig {
             z_max: 1.4,
             robot_radius: 0.15,
             margin: 0.5,
+            floor_gap: default_floor_gap(),
+            use_floor: true,
         }
     }
 }
@@ -63,6 +92,9 @@ pub struct NavGrid {
     free_cells: Vec<u32>,
     /// Spawn rectangle [x0, y0, x1, y1] that selects the main component.
     spawn: Option<[f64; 4]>,
+    /// Cells with a walkable floor under them (after closing narrow gaps);
+    /// None when the scene has no floor surface at all.
+    floor: Option<Vec<bool>>,
 }
 
 /// Squared Euclidean distance transform of a 1-D sampled function
@@ -203,14 +235,13 @@ impl NavGrid {
     pub fn build(scene: &Scene, present: &ObjectMask, config: &NavConfig) -> NavGrid {
         let b = scene.bounds;
         let cell = config.cell;
+        let sp = scene.spawn_region();
         let origin = [
-            (f64::from(b.min[0]) - config.margin).min(scene.meta.spawn.min[0] - config.margin),
-            (f64::from(b.min[1]) - config.margin).min(scene.meta.spawn.min[1] - config.margin),
+            (f64::from(b.min[0]) - config.margin).min(sp.min[0] - config.margin),
+            (f64::from(b.min[1]) - config.margin).min(sp.min[1] - config.margin),
         ];
-        let maxx =
-            (f64::from(b.max[0]) + config.margin).max(scene.meta.spawn.max[0] + config.margin);
-        let maxy =
-            (f64::from(b.max[1]) + config.margin).max(scene.meta.spawn.max[1] + config.margin);
+        let maxx = (f64::from(b.max[0]) + config.margin).max(sp.max[0] + config.margin);
+        let maxy = (f64::from(b.max[1]) + config.margin).max(sp.max[1] + config.margin);
         let width = (((maxx - origin[0]) / cell).ceil() as usize).max(1);
         let height = (((maxy - origin[1]) / cell).ceil() as usize).max(1);
         let mut grid = NavGrid {
@@ -222,12 +253,11 @@ impl NavGrid {
             clearance: Vec::new(),
             free: Vec::new(),
             free_cells: Vec::new(),
-            spawn: Some([
-                scene.meta.spawn.min[0],
-                scene.meta.spawn.min[1],
-                scene.meta.spawn.max[0],
-                scene.meta.spawn.max[1],
-            ]),
+            spawn: scene
+                .meta
+                .spawn
+                .map(|s| [s.min[0], s.min[1], s.max[0], s.max[1]]),
+            floor: None,
         };
         // Interiors of closed objects: slice each object at a few heights
         // and fill where the winding number of the outline is positive,
@@ -267,8 +297,142 @@ impl NavGrid {
             }
             grid.mark_polygon(&poly);
         }
+        grid.mark_floorless(scene, present);
         grid.finish();
         grid
+    }
+
+    /// Rasterise the scene's walkable floor (upward-facing faces, at most
+    /// 45 degrees from level, lying within `z_min` of z = 0, of the present
+    /// objects the sidecar's `floor` patterns match, or of every present
+    /// object when it names none), close gaps narrower than `floor_gap`,
+    /// and make every cell without floor an obstacle. A scene without any
+    /// floor face is left as it is.
+    fn mark_floorless(&mut self, scene: &Scene, present: &ObjectMask) {
+        if !self.config.use_floor {
+            return;
+        }
+        let (w, h) = (self.width, self.height);
+        let step = self.config.z_min;
+        let mut floor = vec![false; w * h];
+        let mut any = false;
+        for (i, o) in scene.objects.iter().enumerate() {
+            if !present.present(i) || !scene.meta.is_floor(&o.name) {
+                continue;
+            }
+            if f64::from(o.bounds.min[2]) > step || f64::from(o.bounds.max[2]) < -step {
+                continue;
+            }
+            for t in &scene.triangles[o.triangles.start as usize..o.triangles.end as usize] {
+                let n = t.cross();
+                let norm = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+                let level = t.v.iter().all(|v| f64::from(v[2]).abs() <= step);
+                if norm > 0.0 && n[2] >= std::f32::consts::FRAC_1_SQRT_2 * norm && level {
+                    any |= self.fill_triangle(t, &mut floor);
+                }
+            }
+        }
+        if !any {
+            return;
+        }
+        // Closing: dilate by r, then erode by r (distances between centres).
+        let r = 0.5 * self.config.floor_gap / self.config.cell;
+        let r2 = r * r;
+        if r > 0.0 {
+            let to_floor = distance_transform(&floor, w, h);
+            let outside: Vec<bool> = to_floor.iter().map(|&d| d > r2).collect();
+            let to_outside = distance_transform(&outside, w, h);
+            for (f, &d) in floor.iter_mut().zip(&to_outside) {
+                *f |= d > r2;
+            }
+        }
+        for (o, &f) in self.obstacle.iter_mut().zip(&floor) {
+            *o |= !f;
+        }
+        self.floor = Some(floor);
+    }
+
+    /// Mark the cells whose centre lies inside a triangle's top-down
+    /// projection; returns whether any did.
+    fn fill_triangle(&self, t: &crate::mesh::Triangle, floor: &mut [bool]) -> bool {
+        let p: Vec<[f64; 2]> =
+            t.v.iter()
+                .map(|v| [f64::from(v[0]), f64::from(v[1])])
+                .collect();
+        let cell = self.config.cell;
+        let lo = |k: usize| p.iter().map(|q| q[k]).fold(f64::INFINITY, f64::min);
+        let hi = |k: usize| p.iter().map(|q| q[k]).fold(f64::NEG_INFINITY, f64::max);
+        let range = |k: usize, n: usize| {
+            let a = ((lo(k) - self.origin[k]) / cell - 0.5).ceil().max(0.0) as usize;
+            let b = ((hi(k) - self.origin[k]) / cell - 0.5).floor();
+            (
+                a,
+                if b < 0.0 {
+                    None
+                } else {
+                    Some((b as usize).min(n - 1))
+                },
+            )
+        };
+        let edge = |a: [f64; 2], b: [f64; 2], c: [f64; 2]| {
+            (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
+        };
+        let area = edge(p[0], p[1], p[2]);
+        if area == 0.0 {
+            return false;
+        }
+        let ((x0, x1), (y0, y1)) = (range(0, self.width), range(1, self.height));
+        let (Some(x1), Some(y1)) = (x1, y1) else {
+            return false;
+        };
+        let mut hit = false;
+        for cy in y0..=y1 {
+            for cx in x0..=x1 {
+                let c = self.cell_center(cx, cy);
+                let c = [c.0, c.1];
+                let e = [
+                    edge(p[0], p[1], c),
+                    edge(p[1], p[2], c),
+                    edge(p[2], p[0], c),
+                ];
+                let inside = if area > 0.0 {
+                    e.iter().all(|&v| v >= 0.0)
+                } else {
+                    e.iter().all(|&v| v <= 0.0)
+                };
+                if inside {
+                    floor[cy * self.width + cx] = true;
+                    hit = true;
+                }
+            }
+        }
+        hit
+    }
+
+    /// Whether the grid was cut to the scene's floor (the scene has floor
+    /// surfaces).
+    pub fn has_floor(&self) -> bool {
+        self.floor.is_some()
+    }
+
+    /// Area (m^2) of the cells with walkable floor under them (after gap
+    /// closing); None for a scene without floor surfaces.
+    pub fn floor_area(&self) -> Option<f64> {
+        let a = self.config.cell * self.config.cell;
+        self.floor
+            .as_ref()
+            .map(|f| f.iter().filter(|&&x| x).count() as f64 * a)
+    }
+
+    /// Whether a cell has walkable floor under it (every cell of a grid
+    /// without floor information).
+    pub fn is_floor_cell(&self, cx: usize, cy: usize) -> bool {
+        self.floor.as_ref().is_none_or(|f| f[cy * self.width + cx])
+    }
+
+    /// Navigable area in m^2.
+    pub fn navigable_area(&self) -> f64 {
+        self.free_count() as f64 * self.config.cell * self.config.cell
     }
 
     /// Build a grid from a raw occupancy raster (row-major, row 0 at
@@ -293,6 +457,7 @@ impl NavGrid {
             free: Vec::new(),
             free_cells: Vec::new(),
             spawn: None,
+            floor: None,
         };
         grid.finish();
         grid
@@ -377,9 +542,18 @@ impl NavGrid {
                 }
             }
         }
+        // With floors the outside is an obstacle; a component at the border
+        // is then floor that reaches the grid's edge, and may be the house.
+        let floored = self.floor.is_some();
         let best = (0..sizes.len())
             .filter(|&i| inside[i] > 0)
-            .max_by_key(|&i| (!touches_border[i], inside[i], std::cmp::Reverse(i)));
+            .max_by_key(|&i| {
+                (
+                    floored || !touches_border[i],
+                    inside[i],
+                    std::cmp::Reverse(i),
+                )
+            });
         let Some(best) = best else {
             return;
         };
@@ -772,7 +946,7 @@ impl NavGrid {
                 }
             }
             let _ = (sx, sy);
-            if !border && in_spawn && size >= min_cells {
+            if (!border || self.floor.is_some()) && in_spawn && size >= min_cells {
                 out.push(size);
             }
         }
@@ -783,7 +957,8 @@ impl NavGrid {
     /// A top-down picture of the grid, `px` image pixels per cell, north
     /// (+y) up: obstacles black, cells too close to obstacles grey,
     /// navigable space white shaded by clearance (darker near obstacles),
-    /// open space outside the navigable area pale red.
+    /// open space outside the navigable area pale red, cells without floor
+    /// (obstacles too) dark blue.
     pub fn map_image(&self, px: u32) -> image::RgbImage {
         let px = px.max(1);
         let (w, h) = (self.width as u32, self.height as u32);
@@ -791,7 +966,10 @@ impl NavGrid {
         for cy in 0..self.height {
             for cx in 0..self.width {
                 let i = cy * self.width + cx;
-                let c = if self.obstacle[i] {
+                let floorless = self.floor.as_ref().is_some_and(|f| !f[i]);
+                let c = if floorless {
+                    [40, 48, 90]
+                } else if self.obstacle[i] {
                     [20, 20, 20]
                 } else if self.free[i] {
                     let k = (f64::from(self.clearance[i]) / 1.0).min(1.0);

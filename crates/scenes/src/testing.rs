@@ -242,7 +242,8 @@ impl SceneBuilder {
                 double_sided: self.double_sided,
                 skip_degenerate: false,
                 removable,
-                spawn,
+                floor: Vec::new(),
+                spawn: Some(spawn),
                 generator: None,
             },
             content_hash,
@@ -676,7 +677,7 @@ pub fn free_poses(scene: &Scene, n: usize, clearance: f64, seed: u64) -> Vec<Pos
         .map(|o| &o.bounds)
         .filter(|b| !b.is_empty() && b.max[2] > 0.05 && b.min[2] < 2.0)
         .collect();
-    let s = scene.meta.spawn;
+    let s = scene.spawn_region();
     (0..n)
         .map(|_| {
             let mut p = Pose::default();
@@ -699,6 +700,146 @@ pub fn free_poses(scene: &Scene, n: usize, clearance: f64, seed: u64) -> Vec<Pos
             p
         })
         .collect()
+}
+
+/// A named box of [`open_house_obj`]: object name, material, min and max
+/// corner (metres, z up, floor at z = 0).
+type Block = (&'static str, &'static str, [f32; 3], [f32; 3]);
+
+/// The walls of [`open_house_obj`]: 0.1 m thick, 2.5 m high, around
+/// x in [0, 8], y in [0, 6], with a front door (x in [1.5, 2.4] of the south
+/// wall), terrace doors (y in [1.0, 3.0] of the east wall) and an inner
+/// door (y in [2.6, 3.5] of the wall at x = 4), each with a lintel above
+/// 2.1 m.
+pub const OPEN_HOUSE_WALLS: &[Block] = &[
+    ("wall_south_1", "wall", [0.0, 0.0, 0.0], [1.5, 0.1, 2.5]),
+    ("wall_south_2", "wall", [2.4, 0.0, 0.0], [8.0, 0.1, 2.5]),
+    ("lintel_front", "wall", [1.5, 0.0, 2.1], [2.4, 0.1, 2.5]),
+    ("wall_north", "wall", [0.0, 5.9, 0.0], [8.0, 6.0, 2.5]),
+    ("wall_west", "wall", [0.0, 0.1, 0.0], [0.1, 5.9, 2.5]),
+    ("wall_east_1", "wall", [7.9, 0.1, 0.0], [8.0, 1.0, 2.5]),
+    ("wall_east_2", "wall", [7.9, 3.0, 0.0], [8.0, 5.9, 2.5]),
+    ("lintel_terrace", "wall", [7.9, 1.0, 2.1], [8.0, 3.0, 2.5]),
+    ("wall_inner_1", "wall", [4.0, 0.1, 0.0], [4.1, 2.6, 2.5]),
+    ("wall_inner_2", "wall", [4.0, 3.5, 0.0], [4.1, 5.9, 2.5]),
+    ("lintel_inner", "wall", [4.0, 2.6, 2.1], [4.1, 3.5, 2.5]),
+];
+
+/// The floors of [`open_house_obj`] as a home-design tool exports them: one
+/// level polygon per room ending at the walls (nothing under the door
+/// openings), the east room's floor around a stairwell hole (x in
+/// [5.8, 7.0], y in [3.8, 5.6]), and a terrace outside the terrace doors
+/// (x in [8.0, 10.5], y in [0.5, 3.5]) with open edges. Rectangles
+/// [x0, y0, x1, y1] at z = 0, by object.
+pub const OPEN_HOUSE_FLOORS: &[(&str, &[[f32; 4]])] = &[
+    ("floor_living", &[[0.1, 0.1, 4.0, 5.9]]),
+    (
+        "floor_hall",
+        &[
+            [4.1, 0.1, 5.8, 5.9],
+            [7.0, 0.1, 7.9, 5.9],
+            [5.8, 0.1, 7.0, 3.8],
+            [5.8, 5.6, 7.0, 5.9],
+        ],
+    ),
+    ("floor_terrace", &[[8.0, 0.5, 10.5, 3.5]]),
+];
+
+/// The furniture of [`open_house_obj`] (named `furniture_*`), a rug among
+/// it (1 cm high: floor, not an obstacle).
+pub const OPEN_HOUSE_FURNITURE: &[Block] = &[
+    ("furniture_sofa", "fabric", [0.5, 4.8, 0.0], [2.5, 5.6, 0.8]),
+    ("furniture_table", "wood", [1.6, 2.0, 0.0], [2.6, 3.0, 0.75]),
+    ("furniture_rug", "fabric", [0.8, 1.2, 0.0], [3.2, 3.8, 0.01]),
+    (
+        "furniture_cabinet",
+        "wood",
+        [4.3, 0.3, 0.0],
+        [5.0, 1.5, 1.0],
+    ),
+    (
+        "furniture_armchair",
+        "fabric",
+        [7.0, 0.4, 0.0],
+        [7.7, 1.0, 0.9],
+    ),
+    ("furniture_plant", "wood", [9.8, 3.0, 0.0], [10.2, 3.4, 1.2]),
+];
+
+/// OBJ and MTL text of a small house in the form real floor plans take when
+/// a home-design application exports them: walls extruded from the plan
+/// with door openings cut through them (the front door and the terrace
+/// doors too, so the inside meets the outside), one floor polygon per room,
+/// a stairwell left as a hole in the floor, an open terrace, furniture, no
+/// ceiling and no ground outside. Walls and furniture are closed boxes.
+pub fn open_house_obj() -> (String, String) {
+    use std::fmt::Write as _;
+    let mut obj = String::from("# a floor plan export\nmtllib house.mtl\n");
+    let mut base = 1usize;
+    let mut cuboid = |obj: &mut String, name: &str, mat: &str, a: [f32; 3], b: [f32; 3]| {
+        let _ = writeln!(obj, "o {name}\nusemtl {mat}");
+        for z in [a[2], b[2]] {
+            for (x, y) in [(a[0], a[1]), (b[0], a[1]), (b[0], b[1]), (a[0], b[1])] {
+                let _ = writeln!(obj, "v {x} {y} {z}");
+            }
+        }
+        // Outward faces, counter-clockwise seen from outside.
+        for f in [
+            [0, 3, 2, 1],
+            [4, 5, 6, 7],
+            [0, 1, 5, 4],
+            [1, 2, 6, 5],
+            [2, 3, 7, 6],
+            [3, 0, 4, 7],
+        ] {
+            let _ = writeln!(
+                obj,
+                "f {} {} {} {}",
+                base + f[0],
+                base + f[1],
+                base + f[2],
+                base + f[3]
+            );
+        }
+        base += 8;
+    };
+    for &(name, mat, a, b) in OPEN_HOUSE_WALLS.iter().chain(OPEN_HOUSE_FURNITURE) {
+        cuboid(&mut obj, name, mat, a, b);
+    }
+    for &(name, rects) in OPEN_HOUSE_FLOORS {
+        let _ = writeln!(obj, "o {name}\nusemtl floor");
+        for r in rects {
+            for (x, y) in [(r[0], r[1]), (r[2], r[1]), (r[2], r[3]), (r[0], r[3])] {
+                let _ = writeln!(obj, "v {x} {y} 0");
+            }
+            let _ = writeln!(obj, "f {} {} {} {}", base, base + 1, base + 2, base + 3);
+            base += 4;
+        }
+    }
+    let mtl = "newmtl wall\nKd 0.85 0.84 0.8\n\nnewmtl floor\nKd 0.55 0.4 0.3\n\n\
+               newmtl wood\nKd 0.45 0.3 0.2\n\nnewmtl fabric\nKd 0.3 0.4 0.6\n"
+        .to_string();
+    (obj, mtl)
+}
+
+/// Write [`open_house_obj`] into `dir` as `house.obj` + `house.mtl`, with a
+/// `scene.toml` that names only what a user would write by hand (id,
+/// split, OBJ file, `removable = ["furniture_*"]`; no spawn region) when
+/// `sidecar` is set.
+pub fn write_open_house(dir: &std::path::Path, id: &str, sidecar: bool) -> std::io::Result<()> {
+    let (obj, mtl) = open_house_obj();
+    std::fs::create_dir_all(dir)?;
+    std::fs::write(dir.join("house.obj"), obj)?;
+    std::fs::write(dir.join("house.mtl"), mtl)?;
+    if sidecar {
+        std::fs::write(
+            dir.join(crate::format::SIDECAR),
+            format!(
+                "format = 1\nid = \"{id}\"\nsplit = \"other\"\nobj = \"house.obj\"\nremovable = [\"furniture_*\"]\n"
+            ),
+        )?;
+    }
+    Ok(())
 }
 
 #[cfg(test)]
@@ -752,7 +893,7 @@ mod tests {
         let s = synthetic_house(3);
         let poses = free_poses(&s, 50, 0.2, 7);
         assert_eq!(poses.len(), 50);
-        let sp = s.meta.spawn;
+        let sp = s.spawn_region();
         for p in &poses {
             assert!(p.x >= sp.min[0] && p.x <= sp.max[0]);
             assert!(p.y >= sp.min[1] && p.y <= sp.max[1]);

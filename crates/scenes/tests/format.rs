@@ -291,15 +291,9 @@ fn malformed_files_are_named() {
     assert!(e.contains("malformed MTL") && e.contains("room.mtl"), "{e}");
     let e = broken(|d| fs::write(d.join("tex/wood.png"), b"not a png").unwrap());
     assert!(e.contains("cannot decode") && e.contains("wood.png"), "{e}");
-    let e = broken(|d| {
-        fs::write(
-            d.join(SIDECAR),
-            "format = 1\nid = \"x\"\nsplit = \"other\"\n",
-        )
-        .unwrap()
-    });
+    let e = broken(|d| fs::write(d.join(SIDECAR), "format = 1\nsplit = \"other\"\n").unwrap());
     assert!(
-        e.contains("invalid scene sidecar") && e.contains("spawn") && e.contains("scene.toml"),
+        e.contains("invalid scene sidecar") && e.contains("`id`") && e.contains("scene.toml"),
         "{e}"
     );
     let e = broken(|d| {

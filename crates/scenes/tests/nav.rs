@@ -154,3 +154,30 @@ fn map_image_has_the_grid_size() {
     let (px, py) = g.map_pixel(1.0, 1.5, 2);
     assert!(img.get_pixel(px as u32, py as u32).0[0] > 190);
 }
+
+#[test]
+fn cutting_to_the_floor_leaves_generated_houses_grids_as_they_were() {
+    // Generated houses are closed and floored wall to wall, door openings
+    // included: the floor only turns the outside into obstacles, so the
+    // navigable cells and their clearance stay what they were.
+    let off = NavConfig {
+        use_floor: false,
+        ..NavConfig::default()
+    };
+    for (split, i) in [(Split::Train, 0), (Split::Train, 3), (Split::Test, 1)] {
+        let s = format::load_from(&house::generate_house(split, i).unwrap()).unwrap();
+        for r in [0.0, 1.0] {
+            let new = NavGrid::build(&s, &s.variant(r), &NavConfig::default());
+            let old = NavGrid::build(&s, &s.variant(r), &off);
+            assert!(new.has_floor() && !old.has_floor(), "{}", s.meta.id);
+            assert_eq!(new.free_cells(), old.free_cells(), "{} r = {r}", s.meta.id);
+            for &c in new.free_cells() {
+                let (cx, cy) = (c as usize % new.width, c as usize / new.width);
+                assert_eq!(new.clearance_cell(cx, cy), old.clearance_cell(cx, cy));
+            }
+            // The outside has no floor and is an obstacle.
+            assert!(new.is_obstacle_cell(0, 0) && !new.is_floor_cell(0, 0));
+            assert!(!old.is_obstacle_cell(0, 0));
+        }
+    }
+}

@@ -587,6 +587,7 @@ impl<'a> Sampler<'a> {
             seed,
             reason,
             scene: demo.scene_id.clone(),
+            navigable_m2: demo.grid.navigable_area(),
         })
     }
 }

@@ -85,7 +85,9 @@ pub enum SimError {
         scene: String,
     },
     /// No episode satisfying the configuration was found.
-    #[error("no episode found after {attempts} attempts (seed {seed}): {reason}: scene {scene}")]
+    #[error(
+        "no episode found after {attempts} attempts (seed {seed}): {reason}: scene {scene}, whose navigable area is {navigable_m2:.1} m^2 (`rpf scenes info` and `rpf scenes map` show where it is)"
+    )]
     SamplingFailed {
         /// Goals tried.
         attempts: u32,
@@ -95,6 +97,8 @@ pub enum SimError {
         reason: String,
         /// Scene id.
         scene: String,
+        /// Navigable area of the demonstration world (m^2).
+        navigable_m2: f64,
     },
     /// A metric that would not be a finite number.
     #[error("metric undefined: {message}: scene {scene}")]

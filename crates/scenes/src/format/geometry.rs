@@ -1,7 +1,7 @@
 //! The triangles of a scene: OBJ geometry converted to world coordinates,
 //! checked, grouped into objects.
 
-use std::collections::{BTreeSet, HashMap};
+use std::collections::HashMap;
 use std::path::Path;
 
 use super::materials::DEFAULT_DIFFUSE;
@@ -31,10 +31,6 @@ impl Objects {
             }
         };
         &mut self.list[i].1
-    }
-
-    fn triangles_of(&self, name: &str) -> Option<&[Triangle]> {
-        self.index.get(name).map(|&i| self.list[i].1.as_slice())
     }
 }
 
@@ -168,10 +164,16 @@ pub(super) fn check_objects(
             path: obj_path.to_path_buf(),
         });
     }
+    // Every entry (a name or a pattern) must match an object with triangles.
     let missing: Vec<String> = meta
         .removable
         .iter()
-        .filter(|n| objects.triangles_of(n).is_none_or(|t| t.is_empty()))
+        .filter(|p| {
+            !objects
+                .list
+                .iter()
+                .any(|(name, t)| !t.is_empty() && super::sidecar::glob_match(p, name))
+        })
         .cloned()
         .collect();
     if !missing.is_empty() {
@@ -179,6 +181,18 @@ pub(super) fn check_objects(
             names: missing,
             path: src.path(SIDECAR),
         });
+    }
+    for p in &meta.floor {
+        let any = objects
+            .list
+            .iter()
+            .any(|(name, t)| !t.is_empty() && super::sidecar::glob_match(p, name));
+        if !any {
+            return Err(SceneError::Sidecar {
+                message: format!("floor entry {p:?} matches no object of the OBJ file"),
+                path: src.path(SIDECAR),
+            });
+        }
     }
     Ok(())
 }
@@ -189,7 +203,6 @@ pub(super) fn into_scene_objects(
     meta: &SceneMeta,
     objects: Objects,
 ) -> (Vec<Triangle>, Vec<SceneObject>, Aabb) {
-    let removable: BTreeSet<&str> = meta.removable.iter().map(String::as_str).collect();
     let mut triangles = Vec::new();
     let mut out = Vec::new();
     let mut bounds = Aabb::EMPTY;
@@ -207,7 +220,7 @@ pub(super) fn into_scene_objects(
         triangles.extend(tris);
         bounds.union(&ob);
         out.push(SceneObject {
-            removable: removable.contains(name.as_str()),
+            removable: meta.is_removable(&name),
             u: object_u(&meta.id, &name),
             name,
             triangles: start..triangles.len() as u32,

@@ -23,5 +23,5 @@ pub use hash::{content_hash, object_u};
 pub use load::{load_from, load_scene};
 pub use sidecar::{
     FORMAT_VERSION, GeneratorInfo, HouseSize, SIDECAR, SceneMeta, SpawnRegion, Split, Units,
-    UpAxis, read_meta,
+    UpAxis, glob_match, read_meta,
 };

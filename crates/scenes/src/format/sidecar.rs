@@ -175,11 +175,21 @@ pub struct SceneMeta {
     /// Drop zero-area triangles instead of refusing the scene.
     #[serde(default)]
     pub skip_degenerate: bool,
-    /// Names of OBJ objects that are removable furniture (world changes).
+    /// OBJ objects that are removable furniture (world changes): names or
+    /// glob patterns (`*` any run of characters, `?` one character), e.g.
+    /// `["furniture_*"]`. Every entry must match at least one object.
     #[serde(default)]
     pub removable: Vec<String>,
-    /// Where robots may be placed.
-    pub spawn: SpawnRegion,
+    /// OBJ objects whose upward-facing faces near z = 0 are walkable floor
+    /// (names or glob patterns, e.g. `["*floor*"]`, each matching at least
+    /// one object); when absent, such faces of every object are floor. Cells with no floor under them are
+    /// obstacles (see [`crate::NavGrid`]).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub floor: Vec<String>,
+    /// Where robots may be placed; when absent, anywhere on the navigable
+    /// floor (the largest component of it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub spawn: Option<SpawnRegion>,
     /// Set for procedurally generated scenes.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub generator: Option<GeneratorInfo>,
@@ -187,6 +197,46 @@ pub struct SceneMeta {
 
 fn default_obj() -> String {
     "scene.obj".to_string()
+}
+
+impl SceneMeta {
+    /// Whether an object is removable furniture (its name matches an entry
+    /// of `removable`).
+    pub fn is_removable(&self, name: &str) -> bool {
+        self.removable.iter().any(|p| glob_match(p, name))
+    }
+
+    /// Whether an object's level faces near z = 0 count as floor.
+    pub fn is_floor(&self, name: &str) -> bool {
+        self.floor.is_empty() || self.floor.iter().any(|p| glob_match(p, name))
+    }
+}
+
+/// Whether `name` matches the glob `pattern`: `*` matches any run of
+/// characters (also none), `?` exactly one, every other character itself.
+/// A pattern without wildcards matches only the same name.
+pub fn glob_match(pattern: &str, name: &str) -> bool {
+    let p: Vec<char> = pattern.chars().collect();
+    let n: Vec<char> = name.chars().collect();
+    // Iterative matcher with one backtrack point (the last `*`).
+    let (mut i, mut j) = (0usize, 0usize);
+    let mut star: Option<(usize, usize)> = None;
+    while j < n.len() {
+        if i < p.len() && (p[i] == '?' || p[i] == n[j]) {
+            i += 1;
+            j += 1;
+        } else if i < p.len() && p[i] == '*' {
+            star = Some((i, j));
+            i += 1;
+        } else if let Some((si, sj)) = star {
+            i = si + 1;
+            j = sj + 1;
+            star = Some((si, sj + 1));
+        } else {
+            return false;
+        }
+    }
+    p[i..].iter().all(|&c| c == '*')
 }
 
 /// Read and check the sidecar of a scene.
@@ -220,18 +270,24 @@ pub fn read_meta(src: &SceneFiles) -> Result<SceneMeta, SceneError> {
             meta.id
         )));
     }
-    let s = meta.spawn;
-    let finite = s.min.iter().chain(s.max.iter()).all(|v| v.is_finite());
-    if !finite || s.min[0] >= s.max[0] || s.min[1] >= s.max[1] {
-        return Err(bad(format!(
-            "spawn region min {:?} max {:?} must be finite with min < max",
-            s.min, s.max
-        )));
+    if let Some(s) = meta.spawn {
+        let finite = s.min.iter().chain(s.max.iter()).all(|v| v.is_finite());
+        if !finite || s.min[0] >= s.max[0] || s.min[1] >= s.max[1] {
+            return Err(bad(format!(
+                "spawn region min {:?} max {:?} must be finite with min < max",
+                s.min, s.max
+            )));
+        }
     }
-    let mut seen = BTreeSet::new();
-    for name in &meta.removable {
-        if !seen.insert(name) {
-            return Err(bad(format!("removable object {name:?} is listed twice")));
+    for (key, list) in [("removable", &meta.removable), ("floor", &meta.floor)] {
+        let mut seen = BTreeSet::new();
+        for name in list {
+            if name.is_empty() {
+                return Err(bad(format!("{key} has an empty entry")));
+            }
+            if !seen.insert(name) {
+                return Err(bad(format!("{key} entry {name:?} is listed twice")));
+            }
         }
     }
     Ok(meta)

@@ -227,10 +227,11 @@ fn sidecar(
         double_sided: false,
         skip_degenerate: false,
         removable,
-        spawn: SpawnRegion {
+        spawn: Some(SpawnRegion {
             min: [h, h],
             max: [f64::from(layout.width) - h, f64::from(layout.depth) - h],
-        },
+        }),
+        floor: Vec::new(),
         generator: Some(GeneratorInfo {
             name: GENERATOR_NAME.into(),
             version: GENERATOR_VERSION,

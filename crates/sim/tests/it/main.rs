@@ -6,3 +6,4 @@ mod expert;
 mod geodesic;
 mod metrics;
 mod noise;
+mod open_house;
