@@ -430,6 +430,9 @@ pub struct ForwardOutput {
     /// `[B, T]` pointer increments sigma(b_t) = 1 + tanh(b_t) (exactly 1 for
     /// the constant-increment variant, 0 without a pointer).
     pub increments: Tensor<2>,
+    /// `[B, T, J]` the localisation weights of each step (models with
+    /// `localize`; None otherwise).
+    pub localization: Option<Tensor<3>>,
 }
 
 /// The training loss of a batch.
@@ -645,17 +648,19 @@ impl RpfModel {
     /// One controller step. `obs_pre [B, P]` is [`Self::observation_input`]
     /// of phi(O_t), `scores [B, J]` its [`Self::match_scores`] for a
     /// localising model. Returns logits `[B, 4]`, the pointer eta_t `[B, 1]`
-    /// and the increment `[B, 1]`; advances `state`.
+    /// and the increment `[B, 1]` (and a localising model's weights
+    /// `[B, J]`); advances `state`.
     pub(crate) fn policy_step(
         &self,
         memory: &EncodedMemory,
         state: &mut PolicyState,
         obs_pre: Tensor<2>,
         scores: Option<Tensor<2>>,
-    ) -> (Tensor<2>, Tensor<2>, Tensor<2>) {
+    ) -> (Tensor<2>, Tensor<2>, Tensor<2>, Option<Tensor<2>>) {
         let policy = self.policy.as_ref().expect("policy present");
         let v = self.variant();
         let [b, _] = obs_pre.dims();
+        let mut located = None;
         let pre = match (&memory.psi, &memory.context) {
             (Some(psi), _) => {
                 let w = match (&self.localizer, scores) {
@@ -669,6 +674,7 @@ impl RpfModel {
                             memory.mask.clone(),
                         );
                         state.eta = (w.clone() * memory.index.clone()).sum_dim(1);
+                        located = Some(w.clone());
                         w
                     }
                     _ => read_weights_with(state.eta.clone(), &memory.index, memory.mask.clone()),
@@ -708,7 +714,7 @@ impl RpfModel {
                 next
             };
         }
-        (logits, eta, increment)
+        (logits, eta, increment, located)
     }
 
     /// Nearest-neighbour logits for `[B, T, F]` observation features.
@@ -730,6 +736,7 @@ impl RpfModel {
                 logits,
                 eta: Tensor::zeros([b, t], &device),
                 increments: Tensor::zeros([b, t], &device),
+                localization: None,
             };
         }
         let pre = self
@@ -742,20 +749,23 @@ impl RpfModel {
         let mut logits = Vec::with_capacity(t);
         let mut etas = Vec::with_capacity(t);
         let mut increments = Vec::with_capacity(t);
+        let mut located = Vec::new();
         for s in 0..t {
             let obs_pre = pre.clone().narrow(1, s, 1).reshape([b, p]);
             let step_scores = scores
                 .as_ref()
                 .map(|x| x.clone().narrow(1, s, 1).reshape([b, j]));
-            let (l, e, i) = self.policy_step(&memory, &mut state, obs_pre, step_scores);
+            let (l, e, i, w) = self.policy_step(&memory, &mut state, obs_pre, step_scores);
             logits.push(l);
             etas.push(e);
             increments.push(i);
+            located.extend(w);
         }
         ForwardOutput {
             logits: Tensor::stack(logits, 1),
             eta: Tensor::cat(etas, 1),
             increments: Tensor::cat(increments, 1),
+            localization: (!located.is_empty()).then(|| Tensor::stack(located, 1)),
         }
     }
 
@@ -811,6 +821,58 @@ impl RpfModel {
         let huber = q.clone() * q.clone() * 0.5 + (a - q);
         let steps = batch.counted_steps().max(1) as f32;
         Ok((huber * batch.counts.clone()).sum() / steps)
+    }
+}
+
+impl RpfModel {
+    /// Auxiliary localisation loss of a localising model (not in the paper;
+    /// off unless a train config sets `optim.localize_loss`): the
+    /// cross-entropy of each counted step's localisation weights against
+    /// the memory step nearest the robot's true progress (`target`, `[B *
+    /// T]` in memory steps like [`Self::pointer_loss`], rounded and kept
+    /// within each episode's memory), averaged over the counted steps. It
+    /// trains the match between the view and the memory directly, where
+    /// the pointer loss only moves the weights' mean.
+    pub fn localization_loss(
+        &self,
+        output: &ForwardOutput,
+        batch: &BatchTensors,
+        target: Vec<f32>,
+    ) -> Result<Tensor<1>, ModelError> {
+        let Some(w) = &output.localization else {
+            return Err(ModelError::Config(
+                "the localisation loss needs a model with localize".into(),
+            ));
+        };
+        let [b, t, j] = w.dims();
+        if target.len() != b * t {
+            return Err(ModelError::Data(format!(
+                "localisation targets: {} values for a {b} x {t} batch",
+                target.len()
+            )));
+        }
+        let valid: Vec<f32> = batch
+            .memory
+            .mask
+            .clone()
+            .sum_dim(1)
+            .into_data()
+            .try_into_vec()
+            .map_err(|e| ModelError::Data(format!("{e:?}")))?;
+        let mut onehot = vec![0.0f32; b * t * j];
+        for e in 0..b {
+            let last = (valid[e] as usize).max(1) - 1;
+            for s in 0..t {
+                let k = e * t + s;
+                if batch.counts_host[k] {
+                    let idx = (target[k].round().max(0.0) as usize).min(last);
+                    onehot[k * j + idx] = 1.0;
+                }
+            }
+        }
+        let onehot = Tensor::<3>::from_data(TensorData::new(onehot, [b, t, j]), &w.device());
+        let steps = batch.counted_steps().max(1) as f32;
+        Ok(((w.clone() + 1.0e-6).log() * onehot).sum().neg() / steps)
     }
 }
 

@@ -188,8 +188,10 @@ impl Controller<'_> {
                 .model
                 .observation_input(features, feedback)
                 .expect("non-nearest-neighbour variants have a policy");
-            self.model
-                .policy_step(&self.memory, &mut self.state, pre, scores)
+            let (l, e, i, _) = self
+                .model
+                .policy_step(&self.memory, &mut self.state, pre, scores);
+            (l, e, i)
         };
         self.steps += 1;
         let probabilities = host(softmax(logits.clone(), 1))?;

@@ -819,3 +819,46 @@ fn a_localised_pointer_gets_gradients_and_learns_to_point() {
     let first = first.unwrap();
     assert!(last < 0.2 * first, "pointer loss {first} -> {last}");
 }
+
+#[test]
+fn the_localisation_loss_trains_the_match_and_needs_a_localising_model() {
+    let batch = ragged_batch();
+    let plain_model = RpfModel::new(&tiny(Variant::Rpf), &autodiff()).unwrap();
+    let t = plain_model.prepare(&batch).unwrap();
+    let out = plain_model.forward(&t);
+    assert!(out.localization.is_none());
+    let [b, steps] = out.eta.dims();
+    let target: Vec<f32> = (0..b * steps).map(|k| ((k % steps) % 4) as f32).collect();
+    assert!(matches!(
+        plain_model.localization_loss(&out, &t, target.clone()),
+        Err(ModelError::Config(_))
+    ));
+    let mut model = RpfModel::new(&localising(Variant::Rpf, false), &autodiff()).unwrap();
+    let out = model.forward(&t);
+    let w = host(out.localization.clone().unwrap());
+    // Rows are distributions over the memory.
+    let j = batch.memory.memory_len;
+    for row in w.chunks_exact(j) {
+        assert!((row.iter().sum::<f32>() - 1.0).abs() < 1e-4);
+    }
+    assert!(matches!(
+        model.localization_loss(&out, &t, vec![0.0; 2]),
+        Err(ModelError::Data(_))
+    ));
+    let mut optimizer = adam();
+    let mut first = None;
+    let mut last = f32::INFINITY;
+    for _ in 0..150 {
+        let tensors = model.prepare(&batch).unwrap();
+        let output = model.forward(&tensors);
+        let loss = model
+            .localization_loss(&output, &tensors, target.clone())
+            .unwrap();
+        last = host(loss.clone())[0];
+        first.get_or_insert(last);
+        let grads = GradientsParams::from_grads(loss.backward(), &model);
+        model = optimizer.step(3e-3, model, grads);
+    }
+    let first = first.unwrap();
+    assert!(last < 0.35 * first, "localisation loss {first} -> {last}");
+}

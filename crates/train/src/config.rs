@@ -96,6 +96,12 @@ pub struct OptimConfig {
     /// Only the pointer variants use it.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub pointer_loss: f64,
+    /// Weight of the auxiliary localisation loss of a model with
+    /// `localize` (cross-entropy of its localisation weights against the
+    /// memory step nearest the true progress, see
+    /// `RpfModel::localization_loss`); 0 leaves it out.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub localize_loss: f64,
     /// Adam beta_1.
     #[serde(default = "default_beta_1")]
     pub beta_1: f64,
@@ -345,6 +351,15 @@ impl TrainConfig {
                 "optim.pointer_loss = {} must be >= 0",
                 o.pointer_loss
             ));
+        }
+        if !(o.localize_loss.is_finite() && o.localize_loss >= 0.0) {
+            return Err(format!(
+                "optim.localize_loss = {} must be >= 0",
+                o.localize_loss
+            ));
+        }
+        if o.localize_loss > 0.0 && !self.model.config.localize {
+            return Err("optim.localize_loss needs model.localize = true".into());
         }
         if !(o.grad_clip_norm.is_finite() && o.grad_clip_norm >= 0.0) {
             return Err(format!(

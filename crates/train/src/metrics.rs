@@ -38,6 +38,10 @@ pub struct StepRecord {
     /// config trains with one (`optim.pointer_loss > 0`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub pointer_loss: Option<f64>,
+    /// The auxiliary localisation loss of the batch (unweighted), when the
+    /// config trains with one (`optim.localize_loss > 0`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub localize_loss: Option<f64>,
     /// Learning rate of the update.
     pub lr: f64,
     /// Episodes in the batch.

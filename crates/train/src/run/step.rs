@@ -41,16 +41,21 @@ pub(super) fn step(
         });
     }
     let mut objective = loss.loss.clone();
-    let (mut lag, mut err, mut pointer_loss) = (None, None, None);
+    let (mut lag, mut err, mut pointer_loss, mut localize_loss) = (None, None, None, None);
     if cfg.model.config.variant.uses_pointer() {
         let eta = host(output.eta.clone())?;
         let progress = progress_targets(&records, batch.steps);
         let (l, e) = pointer_lag(&records, &progress, &eta, batch.steps);
         (lag, err) = (Some(l), Some(e));
         if cfg.optim.pointer_loss > 0.0 {
-            let p = model.pointer_loss(&output, &tensors, progress)?;
+            let p = model.pointer_loss(&output, &tensors, progress.clone())?;
             pointer_loss = Some(scalar(p.clone())?);
             objective = objective + p * (cfg.optim.pointer_loss as f32);
+        }
+        if cfg.optim.localize_loss > 0.0 {
+            let p = model.localization_loss(&output, &tensors, progress)?;
+            localize_loss = Some(scalar(p.clone())?);
+            objective = objective + p * (cfg.optim.localize_loss as f32);
         }
     }
     let grads = GradientsParams::from_grads(objective.backward(), &model);
@@ -64,6 +69,7 @@ pub(super) fn step(
         pointer_lag: lag,
         pointer_error: err,
         pointer_loss,
+        localize_loss,
         lr,
         episodes: records.len(),
         counted_steps: loss.steps,
