@@ -69,50 +69,35 @@ fn a_suite_over_user_scenes_freezes_replays_and_reports() {
     for id in ["flat-b", "flat-c"] {
         write_open_house(&d.join("houses").join(id), id, true).unwrap();
     }
-    let out = rpf(
-        d,
-        &[
-            "eval",
-            "freeze-scenes",
-            "--name",
-            "my-flats",
-            "--scene",
-            "houses/flat-a",
-            "--scene",
-            "houses/flat-b",
-            "--scene",
-            "houses/flat-c",
-            "--episodes-per-scene",
-            "2",
-            "--out",
-            "manifests",
-        ],
-    );
+    let freeze = |name: &str| {
+        rpf(
+            d,
+            &[
+                "eval",
+                "freeze-scenes",
+                "--name",
+                name,
+                "--scene",
+                "houses/flat-a",
+                "--scene",
+                "houses/flat-b",
+                "--scene",
+                "houses/flat-c",
+                "--episodes-per-scene",
+                "2",
+                "--out",
+                "manifests",
+            ],
+        )
+    };
+    let out = freeze("my-flats");
     assert!(
         out.contains("12 episodes in 2 settings on 3 scenes"),
         "{out}"
     );
     let manifest = std::fs::read(d.join("manifests/my-flats.json")).unwrap();
     // Deterministic: freezing again gives the same bytes.
-    rpf(
-        d,
-        &[
-            "eval",
-            "freeze-scenes",
-            "--name",
-            "again",
-            "--scene",
-            "houses/flat-a",
-            "--scene",
-            "houses/flat-b",
-            "--scene",
-            "houses/flat-c",
-            "--episodes-per-scene",
-            "2",
-            "--out",
-            "manifests",
-        ],
-    );
+    freeze("again");
     let again = std::fs::read_to_string(d.join("manifests/again.json")).unwrap();
     assert_eq!(
         again.replace("\"again\"", "\"my-flats\""),

@@ -177,19 +177,29 @@ fn freeze_one(
     scenes_root: &Path,
     resolution: u32,
 ) -> Result<()> {
-    let camera = Camera {
+    let m = freeze::freeze(spec, scenes_root, &square_camera(resolution))
+        .with_context(|| format!("freezing suite {}", spec.name))?;
+    write_manifest(&m, out)
+}
+
+/// The observation camera at `resolution` x `resolution`.
+fn square_camera(resolution: u32) -> Camera {
+    Camera {
         width: resolution,
         height: resolution,
         ..Camera::default()
-    };
-    let m = freeze::freeze(spec, scenes_root, &camera)
-        .with_context(|| format!("freezing suite {}", spec.name))?;
-    let path = out.join(format!("{}.json", spec.name));
+    }
+}
+
+/// Write a frozen manifest as `<out>/<name>.json` and say what it holds.
+#[allow(clippy::print_stdout)]
+fn write_manifest(m: &EvalManifest, out: &Path) -> Result<()> {
+    let path = out.join(format!("{}.json", m.name));
     m.write(&path)
         .with_context(|| format!("writing {}", path.display()))?;
     println!(
         "{}: {} episodes in {} settings on {} scenes -> {}",
-        spec.name,
+        m.name,
         m.episodes.len(),
         m.settings.len(),
         m.scenes.len(),
@@ -246,24 +256,9 @@ pub fn run(args: EvalArgs) -> Result<()> {
                 episodes_per_scene,
                 seed,
             };
-            let camera = Camera {
-                width: resolution,
-                height: resolution,
-                ..Camera::default()
-            };
-            let m = freeze::freeze_scenes(&suite, &scenes, &camera)
+            let m = freeze::freeze_scenes(&suite, &scenes, &square_camera(resolution))
                 .with_context(|| format!("freezing suite {}", suite.name))?;
-            let path = out.join(format!("{}.json", suite.name));
-            m.write(&path)
-                .with_context(|| format!("writing {}", path.display()))?;
-            println!(
-                "{}: {} episodes in {} settings on {} scenes -> {}",
-                suite.name,
-                m.episodes.len(),
-                m.settings.len(),
-                m.scenes.len(),
-                path.display()
-            );
+            write_manifest(&m, &out)?;
         }
         EvalCommand::Run {
             manifest,

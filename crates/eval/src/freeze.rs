@@ -209,6 +209,15 @@ fn setting_label(axis: Axis, v: f64) -> String {
     }
 }
 
+fn setting(task: Task, axis: Axis, value: f64) -> Setting {
+    Setting {
+        label: setting_label(axis, value),
+        task,
+        axis,
+        value,
+    }
+}
+
 fn episode_config(task: Task, axis: Axis, v: f64) -> EpisodeConfig {
     let mut c = EpisodeConfig::base(task);
     c.noise = BASE_NOISE;
@@ -316,12 +325,7 @@ pub fn freeze_scenes(
     let mut settings = Vec::new();
     let mut episodes = Vec::new();
     for (si, &(task, axis, v)) in suite.settings.iter().enumerate() {
-        settings.push(Setting {
-            label: setting_label(axis, v),
-            task,
-            axis,
-            value: v,
-        });
+        settings.push(setting(task, axis, v));
         let cfg = episode_config(task, axis, v);
         for (h, scene) in scenes.iter().enumerate() {
             let demo = World::build(scene, cfg.demo_r);
@@ -424,12 +428,7 @@ pub fn freeze(
     let mut settings = Vec::new();
     let mut episodes = Vec::new();
     for (si, &(task, axis, v)) in spec.settings.iter().enumerate() {
-        settings.push(Setting {
-            label: setting_label(axis, v),
-            task,
-            axis,
-            value: v,
-        });
+        settings.push(setting(task, axis, v));
         let cfg = episode_config(task, axis, v);
         let mut samplers: BTreeMap<usize, Sampler<'_>> = BTreeMap::new();
         let mut attempts = 0usize;

@@ -677,6 +677,28 @@ fn previous_action_feedback_is_the_same_step_wise_and_batched_and_is_used() {
     );
 }
 
+/// Adam steps on one batch minimising `loss` alone: (first, last) value.
+fn train_on(
+    mut model: RpfModel,
+    batch: &EpisodeBatch,
+    steps: usize,
+    loss: impl Fn(&RpfModel, &rpf_model::ForwardOutput, &rpf_model::BatchTensors) -> Tensor<1>,
+) -> (f32, f32) {
+    let mut optimizer = adam();
+    let mut first = None;
+    let mut last = f32::INFINITY;
+    for _ in 0..steps {
+        let tensors = model.prepare(batch).unwrap();
+        let output = model.forward(&tensors);
+        let l = loss(&model, &output, &tensors);
+        last = host(l.clone())[0];
+        first.get_or_insert(last);
+        let grads = GradientsParams::from_grads(l.backward(), &model);
+        model = optimizer.step(3e-3, model, grads);
+    }
+    (first.unwrap_or(last), last)
+}
+
 fn localising(v: Variant, previous_action: bool) -> ModelConfig {
     ModelConfig {
         localize: true,
@@ -771,7 +793,7 @@ fn a_localised_pointer_is_the_same_step_wise_and_batched_and_follows_the_view() 
 #[test]
 fn a_localised_pointer_gets_gradients_and_learns_to_point() {
     let batch = ragged_batch();
-    let mut model = RpfModel::new(&localising(Variant::Rpf, true), &autodiff()).unwrap();
+    let model = RpfModel::new(&localising(Variant::Rpf, true), &autodiff()).unwrap();
     let t = model.prepare(&batch).unwrap();
     let loss = model.loss(&model.forward(&t), &t).unwrap();
     let grads = loss.loss.backward();
@@ -802,21 +824,9 @@ fn a_localised_pointer_gets_gradients_and_learns_to_point() {
     let target: Vec<f32> = (0..b * steps)
         .map(|k| [0.0, 1.0, 2.0, 1.0, 0.0, 1.0, 2.0, 3.0][(k % steps) % 8])
         .collect();
-    let mut optimizer = adam();
-    let mut first = None;
-    let mut last = f32::INFINITY;
-    for _ in 0..150 {
-        let tensors = model.prepare(&batch).unwrap();
-        let output = model.forward(&tensors);
-        let loss = model
-            .pointer_loss(&output, &tensors, target.clone())
-            .unwrap();
-        last = host(loss.clone())[0];
-        first.get_or_insert(last);
-        let grads = GradientsParams::from_grads(loss.backward(), &model);
-        model = optimizer.step(3e-3, model, grads);
-    }
-    let first = first.unwrap();
+    let (first, last) = train_on(model, &batch, 150, |m, o, t| {
+        m.pointer_loss(o, t, target.clone()).unwrap()
+    });
     assert!(last < 0.2 * first, "pointer loss {first} -> {last}");
 }
 
@@ -833,7 +843,7 @@ fn the_localisation_loss_trains_the_match_and_needs_a_localising_model() {
         plain_model.localization_loss(&out, &t, target.clone()),
         Err(ModelError::Config(_))
     ));
-    let mut model = RpfModel::new(&localising(Variant::Rpf, false), &autodiff()).unwrap();
+    let model = RpfModel::new(&localising(Variant::Rpf, false), &autodiff()).unwrap();
     let out = model.forward(&t);
     let w = host(out.localization.clone().unwrap());
     // Rows are distributions over the memory.
@@ -845,20 +855,8 @@ fn the_localisation_loss_trains_the_match_and_needs_a_localising_model() {
         model.localization_loss(&out, &t, vec![0.0; 2]),
         Err(ModelError::Data(_))
     ));
-    let mut optimizer = adam();
-    let mut first = None;
-    let mut last = f32::INFINITY;
-    for _ in 0..150 {
-        let tensors = model.prepare(&batch).unwrap();
-        let output = model.forward(&tensors);
-        let loss = model
-            .localization_loss(&output, &tensors, target.clone())
-            .unwrap();
-        last = host(loss.clone())[0];
-        first.get_or_insert(last);
-        let grads = GradientsParams::from_grads(loss.backward(), &model);
-        model = optimizer.step(3e-3, model, grads);
-    }
-    let first = first.unwrap();
+    let (first, last) = train_on(model, &batch, 150, |m, o, t| {
+        m.localization_loss(o, t, target.clone()).unwrap()
+    });
     assert!(last < 0.35 * first, "localisation loss {first} -> {last}");
 }
