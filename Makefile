@@ -10,7 +10,7 @@ TRAIN_HOUSES ?= 8
 VAL_HOUSES ?= 2
 TEST_HOUSES ?= 10
 
-.PHONY: all build scenes datagen train train-variants train-long data-houses32 train-houses32 train-pointer train-dagger train-dagger2 dagger dagger-feedback dagger-localize eval eval-baselines eval-rpf report trajectories \
+.PHONY: all build scenes datagen train train-variants train-long data-houses32 train-houses32 train-pointer train-dagger train-dagger2 dagger dagger-feedback dagger-localize python test-python eval eval-baselines eval-rpf report trajectories \
 	paper paper-data paper-train test lint fmt bench clean-data
 
 all: scenes datagen train eval report trajectories
@@ -166,6 +166,24 @@ paper: paper-train
 # warnings as errors, then every test.
 test: lint
 	$(CARGO) test --workspace --release --locked
+	$(MAKE) test-python
+
+# The Python package (python/): a virtual environment with maturin,
+# numpy, gymnasium and pytest from PyPI, the extension built into it
+# (sharing the workspace's target directory), then its tests, which compare
+# with the rpf binary that `cargo test` built.
+PY_VENV := $(abspath $(or $(CARGO_TARGET_DIR),target))/py-venv
+python:
+	test -x $(PY_VENV)/bin/python || python3 -m venv $(PY_VENV)
+	$(PY_VENV)/bin/pip install -q "maturin>=1.8,<2" "numpy>=1.21" "gymnasium>=1.0" "pytest>=8"
+	cd python && VIRTUAL_ENV=$(PY_VENV) PATH="$(PY_VENV)/bin:$$PATH" \
+		CARGO_TARGET_DIR=$(abspath $(or $(CARGO_TARGET_DIR),target)) maturin develop --release --locked
+
+test-python: python
+	$(CARGO) fmt --manifest-path python/Cargo.toml -- --check
+	CARGO_TARGET_DIR=$(abspath $(or $(CARGO_TARGET_DIR),target)) \
+		$(CARGO) clippy --manifest-path python/Cargo.toml --release --locked -- -D warnings
+	RPF_BIN=$(abspath $(RPF)) $(PY_VENV)/bin/python -m pytest -q python/tests
 
 lint:
 	$(CARGO) fmt --all -- --check
