@@ -24,7 +24,7 @@ from gymnasium import spaces
 
 from . import _core
 
-__all__ = ["PathFollowEnv", "VectorEnv", "evaluate", "ACTIONS"]
+__all__ = ["PathFollowEnv", "VectorEnv", "evaluate", "open_dataset", "ACTIONS"]
 
 #: Action codes: 0 stay, 1 rotate left 30 deg, 2 rotate right 30 deg,
 #: 3 forward 0.40 m.
@@ -207,6 +207,21 @@ class VectorEnv:
         infos = [PathFollowEnv._info(i, i["memory_len"]) for i in infos]
         terminated = np.asarray(terminated, bool)
         return obs, np.asarray(rewards, np.float32), terminated, np.zeros_like(terminated), infos
+
+
+def open_dataset(manifest: str, datasets: str = "datasets"):
+    """The episodes of a training dataset (``manifests/datasets/<name>.json``,
+    shards under ``datasets/``), one dict per episode in manifest order,
+    each shard checked against its content hash before it is read.
+
+    Arrays: ``ref_images`` (J x H x W x 3 uint8), ``ref_actions``,
+    ``ref_poses`` (J x 3), ``path_actions``, ``path_poses``, ``obs_images``
+    (T x H x W x 3), ``actions``, ``good`` (the good-action bit masks: bit a
+    set iff action a is good), ``poses`` (T + 1 x 3), ``collisions``; and
+    the scalars ``scene_id``, ``task``, ``seed``, ``noise``, ``homing``, ...
+    (docs/FORMAT.md). ``len()`` is the number of episodes.
+    """
+    return _core.DatasetReader(Path(manifest), Path(datasets))
 
 
 def evaluate(

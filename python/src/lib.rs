@@ -824,11 +824,109 @@ fn success_rates(path: PathBuf) -> PyResult<Vec<Option<f64>>> {
         .collect())
 }
 
+/// The episodes of a dataset manifest, shard by shard (each checked
+/// against its content hash before it is decoded), as dicts of numpy
+/// arrays.
+#[pyclass(module = "rpf._core")]
+struct DatasetReader {
+    manifest: rpf_shards::manifest::DatasetManifest,
+    datasets: PathBuf,
+    next_shard: usize,
+    buffer: std::collections::VecDeque<rpf_shards::shard::EpisodeRecord>,
+}
+
+#[pymethods]
+impl DatasetReader {
+    /// Open `manifest`; shards are found under `datasets/<dataset name>/`.
+    #[new]
+    #[pyo3(signature = (manifest, datasets = PathBuf::from("datasets")))]
+    fn new(manifest: PathBuf, datasets: PathBuf) -> PyResult<Self> {
+        let manifest = rpf_shards::manifest::DatasetManifest::read(&manifest).map_err(value)?;
+        Ok(DatasetReader {
+            manifest,
+            datasets,
+            next_shard: 0,
+            buffer: Default::default(),
+        })
+    }
+
+    /// Episodes in the dataset.
+    fn __len__(&self) -> usize {
+        self.manifest.rows() as usize
+    }
+
+    fn __iter__(slf: PyRef<'_, Self>) -> PyRef<'_, Self> {
+        slf
+    }
+
+    fn __next__<'py>(&mut self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyDict>>> {
+        while self.buffer.is_empty() {
+            let Some(entry) = self.manifest.shards.get(self.next_shard) else {
+                return Ok(None);
+            };
+            self.next_shard += 1;
+            let dir = self.datasets.join(entry.dataset_name(&self.manifest.name));
+            let path = rpf_shards::manifest::shard_path(&dir, &entry.key);
+            let hash = entry.file_hash;
+            let records = py.allow_threads(|| -> Result<_, String> {
+                rpf_core::fsio::read_verified(&path, &hash).map_err(|e| e.to_string())?;
+                rpf_shards::shard::read_all(&path).map_err(|e| e.to_string())
+            });
+            self.buffer.extend(records.map_err(value)?);
+        }
+        let Some(r) = self.buffer.pop_front() else {
+            return Ok(None);
+        };
+        record_dict(py, r).map(Some)
+    }
+}
+
+/// One shard row as a dict (docs/FORMAT.md names the columns).
+fn record_dict(py: Python<'_>, r: rpf_shards::shard::EpisodeRecord) -> PyResult<Bound<'_, PyDict>> {
+    let (h, w) = (usize::from(r.height), usize::from(r.width));
+    let (j, t) = (r.ref_actions.len(), r.actions.len());
+    let poses = |v: &[[f32; 3]], n: usize| -> PyResult<_> {
+        PyArray1::from_vec(py, v.iter().flatten().copied().collect::<Vec<f32>>()).reshape([n, 3])
+    };
+    let d = PyDict::new(py);
+    d.set_item("episode", r.episode)?;
+    d.set_item("scene_id", &r.scene_id)?;
+    d.set_item("scene_hash", &r.scene_hash)?;
+    d.set_item("task", &r.task)?;
+    d.set_item("seed", r.seed)?;
+    d.set_item("noise", r.noise)?;
+    d.set_item("demo_r", r.demo_r)?;
+    d.set_item("exec_r", r.exec_r)?;
+    d.set_item("bucket", r.bucket)?;
+    d.set_item("homing", r.homing)?;
+    d.set_item("ref_actions", PyArray1::from_slice(py, &r.ref_actions))?;
+    d.set_item("ref_poses", poses(&r.ref_poses, j)?)?;
+    d.set_item(
+        "ref_images",
+        PyArray1::from_vec(py, r.ref_images).reshape([j, h, w, 3])?,
+    )?;
+    d.set_item("path_actions", PyArray1::from_slice(py, &r.path_actions))?;
+    d.set_item("path_poses", poses(&r.path_poses, r.path_poses.len())?)?;
+    d.set_item("walk_start", PyArray1::from_slice(py, &r.walk_start))?;
+    d.set_item("start_world", PyArray1::from_slice(py, &r.start_world))?;
+    d.set_item("goal_world", PyArray1::from_slice(py, &r.goal_world))?;
+    d.set_item(
+        "obs_images",
+        PyArray1::from_vec(py, r.obs_images).reshape([t, h, w, 3])?,
+    )?;
+    d.set_item("actions", PyArray1::from_slice(py, &r.actions))?;
+    d.set_item("good", PyArray1::from_slice(py, &r.good))?;
+    d.set_item("poses", poses(&r.poses, r.poses.len())?)?;
+    d.set_item("collisions", PyArray1::from_slice(py, &r.collisions))?;
+    Ok(d)
+}
+
 /// The Rust side of the `rpf` Python package.
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Env>()?;
     m.add_class::<VecEnv>()?;
+    m.add_class::<DatasetReader>()?;
     m.add_function(wrap_pyfunction!(evaluate, m)?)?;
     m.add_function(wrap_pyfunction!(success_rates, m)?)?;
     Ok(())

@@ -146,3 +146,29 @@ def test_a_vector_env_steps_like_single_envs_on_any_thread_count(scenes):
     assert runs[0][1][t - 1][1] and not runs[0][1][t][1]
     with pytest.raises(ValueError):
         venv.step([0, 0])
+
+
+def test_a_dataset_reads_as_numpy_and_a_corrupt_shard_is_refused(tmp_path):
+    run_binary("datagen", "--config", str(REPO / "configs" / "datagen" / "tiny.toml"), cwd=tmp_path)
+    manifest = tmp_path / "manifests" / "datasets" / "tiny.json"
+    data = rpf.open_dataset(manifest, tmp_path / "datasets")
+    episodes = list(data)
+    assert len(episodes) == len(data) > 0
+    e = episodes[0]
+    j, t = len(e["ref_actions"]), len(e["actions"])
+    assert e["ref_images"].shape[0] == j and e["obs_images"].shape[0] == t
+    assert e["ref_images"].dtype == np.uint8 and e["ref_images"].shape[3] == 3
+    assert e["poses"].shape == (t + 1, 3) and len(e["good"]) == t
+    # The executed action is labelled (good or not) at every step.
+    assert all(g != 0 for g in e["good"])
+    assert [x["episode"] for x in episodes] == sorted(x["episode"] for x in episodes)
+    # The same bytes every time.
+    again = next(iter(rpf.open_dataset(manifest, tmp_path / "datasets")))
+    assert np.array_equal(again["obs_images"], e["obs_images"])
+    # A shard whose bytes changed is refused, naming it.
+    shard = next((tmp_path / "datasets" / "tiny" / "shards").glob("*.parquet"))
+    raw = bytearray(shard.read_bytes())
+    raw[len(raw) // 2] ^= 0xFF
+    shard.write_bytes(bytes(raw))
+    with pytest.raises(ValueError, match=shard.stem):
+        list(rpf.open_dataset(manifest, tmp_path / "datasets"))
