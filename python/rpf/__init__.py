@@ -34,8 +34,10 @@ ACTIONS = ("stay", "left", "right", "forward")
 class PathFollowEnv(gym.Env):
     """Follow (or walk back) a path shown once, with noisy motors.
 
-    Construct it from a scene directory (``scene=...``; episodes are
-    sampled from the seed given to :meth:`reset`) or from a frozen eval
+    Construct it from a scene directory (``scene=...``, or ``house=`` a
+    generated house id such as ``"test-0003"``, made under ``scenes_root``
+    if absent; episodes are sampled from the seed given to :meth:`reset`)
+    or from a frozen eval
     manifest (``manifest=...``; :meth:`reset` takes the episode index from
     ``options={"episode": i}``, else the seed modulo the number of
     episodes).
@@ -65,6 +67,7 @@ class PathFollowEnv(gym.Env):
         task: str = "follow",
         *,
         manifest: Optional[str] = None,
+        house: Optional[str] = None,
         scenes_root: str = "datasets/scenes",
         j: int = 30,
         t: Optional[int] = None,
@@ -75,8 +78,10 @@ class PathFollowEnv(gym.Env):
         size: int = 64,
         render_mode: Optional[str] = None,
     ) -> None:
-        if (scene is None) == (manifest is None):
-            raise ValueError("give exactly one of scene= and manifest=")
+        if sum(x is not None for x in (scene, manifest, house)) != 1:
+            raise ValueError("give exactly one of scene=, house= and manifest=")
+        if house is not None:
+            scene = str(_core.generated_house(house, Path(scenes_root)))
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode {render_mode!r} (expected None or 'rgb_array')")
         if manifest is not None:

@@ -172,3 +172,11 @@ def test_a_dataset_reads_as_numpy_and_a_corrupt_shard_is_refused(tmp_path):
     shard.write_bytes(bytes(raw))
     with pytest.raises(ValueError, match=shard.stem):
         list(rpf.open_dataset(manifest, tmp_path / "datasets"))
+
+
+def test_a_generated_house_by_id(tmp_path):
+    env = rpf.PathFollowEnv(house="val-0001", scenes_root=tmp_path)
+    obs, info = env.reset(seed=3)
+    assert info["scene"] == "val-0001" and (tmp_path / "val" / "val-0001" / "scene.toml").is_file()
+    with pytest.raises(ValueError, match="not a generated house id"):
+        rpf.PathFollowEnv(house="kitchen", scenes_root=tmp_path)
