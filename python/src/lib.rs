@@ -130,6 +130,20 @@ impl Env {
         Ok(key)
     }
 
+    /// The largest value of an episode field: the sampling config's, or
+    /// the maximum over a manifest's episodes.
+    fn largest(&self, config: fn(&EpisodeConfig) -> u32, episode: fn(&Episode) -> u32) -> usize {
+        match &self.source {
+            Source::Scene { config: c, .. } => config(c) as usize,
+            Source::Manifest { manifest, .. } => manifest
+                .episodes
+                .iter()
+                .map(|e| episode(&e.episode) as usize)
+                .max()
+                .unwrap_or(0),
+        }
+    }
+
     fn current(&self) -> PyResult<&Current> {
         self.current
             .as_ref()
@@ -375,29 +389,13 @@ impl Env {
     /// The largest memory length J of the episodes this environment gives.
     #[getter]
     fn max_memory_len(&self) -> usize {
-        match &self.source {
-            Source::Scene { config, .. } => config.j as usize,
-            Source::Manifest { manifest, .. } => manifest
-                .episodes
-                .iter()
-                .map(|e| e.episode.j as usize)
-                .max()
-                .unwrap_or(0),
-        }
+        self.largest(|c| c.j, |e| e.j)
     }
 
     /// The largest number of steps T of the episodes.
     #[getter]
     fn max_steps(&self) -> usize {
-        match &self.source {
-            Source::Scene { config, .. } => config.t as usize,
-            Source::Manifest { manifest, .. } => manifest
-                .episodes
-                .iter()
-                .map(|e| e.episode.t as usize)
-                .max()
-                .unwrap_or(0),
-        }
+        self.largest(|c| c.t, |e| e.t)
     }
 
     /// Image side in pixels.

@@ -274,6 +274,26 @@ fn observations_at(batch: &EpisodeBatch, b: usize, t: usize, s: usize) -> Vec<u8
     obs
 }
 
+/// The step-wise controller over the `t` observations of a batch of `b`
+/// full-length episodes, given the recorded executed actions as feedback.
+fn step_with_feedback(
+    model: &RpfModel,
+    batch: &EpisodeBatch,
+    b: usize,
+    t: usize,
+) -> Vec<rpf_model::StepOutput> {
+    let mut ctl = model.controller(&batch.memory).unwrap();
+    (0..t)
+        .map(|s| {
+            let obs = observations_at(batch, b, t, s);
+            let previous: Vec<u8> = (0..b)
+                .map(|e| batch.actions[e * t + s.max(1) - 1])
+                .collect();
+            ctl.step(&obs, (s > 0).then_some(&previous[..])).unwrap()
+        })
+        .collect()
+}
+
 fn assert_close(a: &[f32], b: &[f32], tol: f32, what: &str) {
     assert_eq!(a.len(), b.len(), "{what}");
     for (i, (x, y)) in a.iter().zip(b).enumerate() {
@@ -624,13 +644,7 @@ fn previous_action_feedback_is_the_same_step_wise_and_batched_and_is_used() {
         };
         let model = RpfModel::new(&config, &plain()).unwrap();
         let logits = host(model.forward(&model.prepare(&batch).unwrap()).logits);
-        let mut ctl = model.controller(&batch.memory).unwrap();
-        for s in 0..t {
-            let obs = observations_at(&batch, b, t, s);
-            let previous: Vec<u8> = (0..b)
-                .map(|e| batch.actions[e * t + s.max(1) - 1])
-                .collect();
-            let step = ctl.step(&obs, (s > 0).then_some(&previous[..])).unwrap();
+        for (s, step) in step_with_feedback(&model, &batch, b, t).iter().enumerate() {
             for e in 0..b {
                 let k = e * t + s;
                 assert_close(
@@ -743,13 +757,7 @@ fn a_localised_pointer_is_the_same_step_wise_and_batched_and_follows_the_view() 
                     assert!((0.0..=last + 1e-4).contains(&x), "{what}: eta {x} > {last}");
                 }
             }
-            let mut ctl = model.controller(&batch.memory).unwrap();
-            for s in 0..t {
-                let obs = observations_at(&batch, b, t, s);
-                let previous: Vec<u8> = (0..b)
-                    .map(|e| batch.actions[e * t + s.max(1) - 1])
-                    .collect();
-                let step = ctl.step(&obs, (s > 0).then_some(&previous[..])).unwrap();
+            for (s, step) in step_with_feedback(&model, &batch, b, t).iter().enumerate() {
                 for e in 0..b {
                     let k = e * t + s;
                     assert_close(
