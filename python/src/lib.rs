@@ -7,7 +7,7 @@
 //! of the simulation, rendering or metrics is written again.
 
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use numpy::{PyArray1, PyArrayMethods};
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
@@ -67,7 +67,7 @@ struct Snapshot {
     state: rpf_sim::SimState,
     good: Vec<bool>,
     expert_action: u8,
-    metrics: Option<String>,
+    metrics: Option<EpisodeMetrics>,
     image: Vec<u8>,
     done: bool,
 }
@@ -178,9 +178,10 @@ impl Env {
         let good = expert.good_actions(&state.pose);
         let done = cur.actions.len() >= cur.episode.t as usize;
         let metrics = if done {
-            let m = EpisodeMetrics::of_rollout(world, &cur.geodesic, &cur.episode.start, &rollout)
-                .map_err(|e| e.to_string())?;
-            Some(serde_json::to_string(&m).map_err(|e| e.to_string())?)
+            Some(
+                EpisodeMetrics::of_rollout(world, &cur.geodesic, &cur.episode.start, &rollout)
+                    .map_err(|e| e.to_string())?,
+            )
         } else {
             None
         };
@@ -233,7 +234,7 @@ impl Env {
             serde_json::to_string(&cur.episode).map_err(runtime)?,
         )?;
         if let Some(m) = &snap.metrics {
-            info.set_item("metrics", m)?;
+            info.set_item("metrics", serde_json::to_string(m).map_err(runtime)?)?;
         }
         Ok(info)
     }
@@ -612,10 +613,7 @@ impl VecEnv {
         seed: u64,
     ) -> PyResult<(Bound<'py, PyDict>, Vec<Bound<'py, PyDict>>)> {
         let n = self.envs.len();
-        for (i, s) in self.seeds.iter_mut().enumerate() {
-            *s = (seed, 0);
-            let _ = i;
-        }
+        self.seeds.iter_mut().for_each(|s| *s = (seed, 0));
         let seeds = self.seeds.clone();
         let pool = &self.pool;
         let envs = &mut self.envs;
@@ -701,13 +699,7 @@ impl VecEnv {
         }
         let rewards: Vec<f32> = snaps
             .iter()
-            .map(|s| {
-                let ok = s
-                    .metrics
-                    .as_ref()
-                    .is_some_and(|m| m.contains("\"success\":true"));
-                if ok { 1.0 } else { 0.0 }
-            })
+            .map(|s| f32::from(u8::from(s.metrics.is_some_and(|m| m.success))))
             .collect();
         let (obs, infos, dones) = self.batch(py, snaps)?;
         self.done = dones.clone();
@@ -722,6 +714,7 @@ struct PyPolicy {
 }
 
 struct PyActor {
+    name: String,
     callable: Py<PyAny>,
     memory: Py<PyDict>,
     size: (usize, usize),
@@ -730,7 +723,7 @@ struct PyActor {
 impl Actor for PyActor {
     fn act(&mut self, obs: &Observation<'_>) -> Result<Action, PolicyError> {
         Python::with_gil(|py| {
-            let fail = |e: PyErr| PolicyError::new("python", e.to_string());
+            let fail = |e: PyErr| PolicyError::new(self.name.clone(), e.to_string());
             let (h, w) = self.size;
             let image = PyArray1::from_slice(py, &obs.image.rgb)
                 .reshape([h, w, 3])
@@ -742,7 +735,7 @@ impl Actor for PyActor {
                 .map_err(fail)?;
             let out = self.callable.bind(py).call1((d,)).map_err(fail)?;
             let code: u8 = out.extract().map_err(fail)?;
-            Action::from_code(code).map_err(|e| PolicyError::new("python", e))
+            Action::from_code(code).map_err(|e| PolicyError::new(self.name.clone(), e))
         })
     }
 }
@@ -763,6 +756,7 @@ impl Policy for PyPolicy {
             let fail = |e: PyErr| PolicyError::new(self.name.clone(), e.to_string());
             let d = memory_dict(py, m, h, w).map_err(fail)?;
             Ok(Box::new(PyActor {
+                name: self.name.clone(),
                 callable: self.callable.clone_ref(py),
                 memory: d.unbind(),
                 size: (h, w),
@@ -837,17 +831,6 @@ fn generated_house(py: Python<'_>, id: &str, scenes_root: PathBuf) -> PyResult<P
     })
     .map_err(value)?;
     Ok(house::house_dir_sized(&scenes_root, split, index, size))
-}
-
-/// Helper for tests and examples: read a result summary's success rate of
-/// each setting.
-#[pyfunction]
-fn success_rates(path: PathBuf) -> PyResult<Vec<Option<f64>>> {
-    let r = run::read_results(Path::new(&path)).map_err(value)?;
-    Ok(r.settings
-        .iter()
-        .map(|s| s.aggregate.as_ref().map(|a| a.success.value))
-        .collect())
 }
 
 /// The episodes of a dataset manifest, shard by shard (each checked
@@ -954,7 +937,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<VecEnv>()?;
     m.add_class::<DatasetReader>()?;
     m.add_function(wrap_pyfunction!(evaluate, m)?)?;
-    m.add_function(wrap_pyfunction!(success_rates, m)?)?;
     m.add_function(wrap_pyfunction!(generated_house, m)?)?;
     Ok(())
 }

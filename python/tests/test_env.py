@@ -115,7 +115,7 @@ def test_a_python_policy_is_evaluated_like_a_built_in_one(scenes, tmp_path):
     report = (out / "report" / "report.md").read_text()
     assert "open-loop-py" in report
     # A policy that fails names itself.
-    with pytest.raises(RuntimeError):
+    with pytest.raises(RuntimeError, match="bad.*invalid action code 9"):
         rpf.evaluate(TINY, lambda obs: 9, "bad", out=tmp_path / "bad", scenes_root=scenes)
 
 
