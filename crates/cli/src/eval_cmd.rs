@@ -6,7 +6,7 @@ use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
 use rpf_eval::freeze::{self, SuiteChoice};
 use rpf_eval::manifest::EvalManifest;
-use rpf_eval::policies::{self, PolicyName};
+use rpf_eval::policies::{self, PolicyName, StopRule};
 use rpf_eval::{report, resolve, run};
 use rpf_scenes::Camera;
 use rpf_sim::metrics::BootstrapConfig;
@@ -81,6 +81,14 @@ enum EvalCommand {
         /// Saved model directory for learned policies.
         #[arg(long)]
         checkpoint: Option<PathBuf>,
+        /// Learned policies: stay whenever the network gives stay at least
+        /// this probability (default: only when stay is its most likely
+        /// action).
+        #[arg(long)]
+        stop_threshold: Option<f32>,
+        /// Learned policies: stay is a stop (once stayed, stay to the end).
+        #[arg(long)]
+        stop_latch: bool,
         /// Results directory.
         #[arg(long, default_value = "results")]
         out: PathBuf,
@@ -264,6 +272,8 @@ pub fn run(args: EvalArgs) -> Result<()> {
             manifest,
             policy,
             checkpoint,
+            stop_threshold,
+            stop_latch,
             out,
             scenes: root,
             resamples,
@@ -272,7 +282,11 @@ pub fn run(args: EvalArgs) -> Result<()> {
             let m = EvalManifest::read(&manifest)
                 .with_context(|| format!("reading eval manifest {}", manifest.display()))?;
             let scenes = resolve::resolve_all(&m, &root, &manifest)?;
-            let p = policies::load(policy, checkpoint.as_deref())?;
+            let stop = StopRule {
+                threshold: stop_threshold,
+                latch: stop_latch,
+            };
+            let p = policies::load_with(policy, checkpoint.as_deref(), stop)?;
             let bootstrap = BootstrapConfig { resamples, seed: 0 };
             if !force && let Some(json) = run::existing_results(&out, &m, p.as_ref(), &bootstrap)? {
                 println!(

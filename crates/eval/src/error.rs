@@ -76,6 +76,14 @@ pub enum EvalError {
         /// What failed.
         message: String,
     },
+    /// Options of a policy that cannot be used.
+    #[error("policy {policy}: {message}")]
+    Options {
+        /// Policy name.
+        policy: &'static str,
+        /// What is wrong.
+        message: String,
+    },
     /// A learned policy was named without a saved model.
     #[error("policy {policy} needs --checkpoint DIR (a saved model directory)")]
     NeedsCheckpoint {

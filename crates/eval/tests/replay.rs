@@ -345,3 +345,107 @@ fn the_pointer_clamp_is_part_of_a_policy_key_only_when_set() {
     assert_eq!(b.shard_key()["clamp_pointer"], serde_json::json!(true));
     assert_ne!(a.key(), b.key());
 }
+
+#[test]
+fn a_stop_rule_stays_where_the_network_weighs_stay_and_a_latch_makes_the_stay_final() {
+    use rpf_eval::policies::{self, PolicyName, StopRule};
+    use rpf_model::burn::tensor::Device;
+    use rpf_model::{ModelConfig, RpfModel};
+    let t = tempfile::tempdir().unwrap();
+    let root = t.path().join("scenes");
+    let m = EvalManifest::read(&tiny_path()).unwrap();
+    let config = ModelConfig {
+        conv_widths: vec![4, 8, 8, 8, 8],
+        image_height: m.camera.height as usize,
+        image_width: m.camera.width as usize,
+        previous_action: true,
+        ..ModelConfig::default()
+    };
+    let policy = |stop: StopRule| {
+        rpf_eval::RpfPolicy::from_model(RpfModel::new(&config, &Device::flex()).unwrap())
+            .unwrap()
+            .with_stop_rule(stop)
+            .unwrap()
+    };
+    let greedy = policy(StopRule::default());
+    assert!(greedy.key().get("stop_threshold").is_none());
+    assert!(greedy.key().get("stop_latch").is_none());
+
+    // A threshold below every probability: the robot stays throughout.
+    let always = policy(StopRule {
+        threshold: Some(1e-6),
+        latch: false,
+    });
+    assert_eq!(always.weights_hash(), greedy.weights_hash());
+    assert_eq!(always.key()["stop_threshold"], serde_json::json!(1e-6_f32));
+    assert_ne!(always.key(), greedy.key());
+    let (rs, stays) = replay(&m, &root, &always);
+    // Both results land in one results directory and the report keeps
+    // them apart (same weights, another stop rule).
+    let results = t.path().join("results");
+    let (rg, eg) = replay(&m, &root, &greedy);
+    run::write_results(&results, &rg, &eg).unwrap();
+    run::write_results(&results, &rs, &stays).unwrap();
+    let collected = rpf_eval::report::collect(&results).unwrap();
+    let names: Vec<&String> = collected[&m.name].keys().collect();
+    assert_eq!(names.len(), 2, "{names:?}");
+    assert!(names.iter().any(|n| n.ends_with("stay>=0.00")), "{names:?}");
+    for e in &stays {
+        assert!(e.actions.iter().all(|&a| a == 0), "{:?}", e.actions);
+        assert_eq!(e.metrics.path_length, 0.0);
+    }
+
+    // An untrained network gives each action about a quarter: thresholds
+    // near it make it stay at some steps and move at others. Where the
+    // unlatched policy stays and then moves on, the latched one takes the
+    // same actions up to that stay and stays from there on.
+    let mut checked = 0;
+    for threshold in [0.24, 0.25, 0.26, 0.27, 0.28, 0.3] {
+        let free = policy(StopRule {
+            threshold: Some(threshold),
+            latch: false,
+        });
+        let latched = policy(StopRule {
+            threshold: Some(threshold),
+            latch: true,
+        });
+        assert_eq!(latched.key()["stop_latch"], serde_json::json!(true));
+        let (_, ef) = replay(&m, &root, &free);
+        let (_, el) = replay(&m, &root, &latched);
+        for (f, l) in ef.iter().zip(&el) {
+            let Some(k) = f.actions.iter().position(|&a| a == 0) else {
+                assert_eq!(f.actions, l.actions);
+                continue;
+            };
+            assert_eq!(f.actions[..=k], l.actions[..=k]);
+            assert!(l.actions[k..].iter().all(|&a| a == 0), "{:?}", l.actions);
+            if f.actions[k..].iter().any(|&a| a != 0) {
+                checked += 1;
+            }
+        }
+    }
+    assert!(checked > 0, "no episode stayed and moved on");
+
+    // Thresholds outside (0, 1] and stop rules for classical policies are refused.
+    for bad in [0.0, -0.1, 1.5, f32::NAN] {
+        let e = rpf_eval::RpfPolicy::from_model(RpfModel::new(&config, &Device::flex()).unwrap())
+            .unwrap()
+            .with_stop_rule(StopRule {
+                threshold: Some(bad),
+                latch: false,
+            })
+            .unwrap_err();
+        assert!(e.to_string().contains("stop threshold"), "{e}");
+    }
+    let e = policies::load_with(
+        PolicyName::OpenLoop,
+        None,
+        StopRule {
+            threshold: None,
+            latch: true,
+        },
+    )
+    .err()
+    .expect("open loop refuses a stop rule");
+    assert!(e.to_string().contains("only to learned"), "{e}");
+}

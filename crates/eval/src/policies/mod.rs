@@ -42,7 +42,7 @@ pub mod servoing;
 pub use expert::ExpertEval;
 pub use open_loop::OpenLoop;
 pub use reconstruct::{ReconstructConfig, ReconstructPolicy};
-pub use rpf::RpfPolicy;
+pub use rpf::{RpfPolicy, StopRule};
 pub use servoing::{ServoingConfig, ServoingPolicy};
 
 /// The policies that can be evaluated, by the name results carry.
@@ -116,7 +116,23 @@ impl std::fmt::Display for PolicyName {
 /// `checkpoint` (and refuse a model of another variant than the name
 /// requires).
 pub fn load(name: PolicyName, checkpoint: Option<&Path>) -> Result<Box<dyn Policy>, EvalError> {
+    load_with(name, checkpoint, StopRule::default())
+}
+
+/// [`load`] with a stop rule for a learned policy (a classical policy
+/// refuses any but the default).
+pub fn load_with(
+    name: PolicyName,
+    checkpoint: Option<&Path>,
+    stop: StopRule,
+) -> Result<Box<dyn Policy>, EvalError> {
     let Some(variant) = name.learned_variant() else {
+        if stop != StopRule::default() {
+            return Err(EvalError::Options {
+                policy: name.as_str(),
+                message: "a stop rule applies only to learned (rpf) policies".into(),
+            });
+        }
         return Ok(match name {
             PolicyName::Expert => Box::new(ExpertEval),
             PolicyName::OpenLoop => Box::new(OpenLoop),
@@ -127,7 +143,7 @@ pub fn load(name: PolicyName, checkpoint: Option<&Path>) -> Result<Box<dyn Polic
     let dir = checkpoint.ok_or(EvalError::NeedsCheckpoint {
         policy: name.as_str(),
     })?;
-    let p = RpfPolicy::load(dir)?;
+    let p = RpfPolicy::load(dir)?.with_stop_rule(stop)?;
     if let Some(v) = variant
         && p.card().variant != v
     {

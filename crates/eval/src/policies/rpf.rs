@@ -6,9 +6,9 @@
 //! poses relative to the reference start, or for homing the path to walk
 //! and the walked start in the reference frame) and the current
 //! observation. It never reads the true pose. Actions are the greedy (most
-//! likely) action of the network at each step; the GRU state and the
-//! pointer carry from one step to the next. A failing network step is an
-//! error that stops the run.
+//! likely) action of the network at each step, unless a [`StopRule`] says
+//! when to stay; the GRU state and the pointer carry from one step to the
+//! next. A failing network step is an error that stops the run.
 
 use std::path::Path;
 
@@ -26,6 +26,43 @@ use crate::error::EvalError;
 pub struct RpfPolicy {
     model: RpfModel,
     card: ModelCard,
+    stop: StopRule,
+}
+
+/// How the policy decides to stay, from the network's own action
+/// probabilities (never from the pose). The default is the greedy action
+/// and no latch: the policy of every result made before the rule existed.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StopRule {
+    /// Stay whenever the probability of stay is at least this (in (0, 1]),
+    /// not only when stay is the most likely action. The expert labels stay
+    /// good only close to the goal, so a network rarely makes stay its most
+    /// likely action even where it gives it much weight.
+    pub threshold: Option<f32>,
+    /// Stay is a stop: once the policy has stayed it stays to the end of
+    /// the episode (the network is not stepped any more).
+    pub latch: bool,
+}
+
+impl StopRule {
+    /// Check the threshold, naming the problem.
+    pub fn validate(&self) -> Result<(), String> {
+        match self.threshold {
+            Some(t) if !(t > 0.0 && t <= 1.0) => {
+                Err(format!("stop threshold {t} is not in (0, 1]"))
+            }
+            _ => Ok(()),
+        }
+    }
+
+    /// The action code at one step from the network's probabilities `p`
+    /// (stay first) and its greedy action.
+    fn choose(&self, p: &[f32], greedy: u8) -> u8 {
+        match self.threshold {
+            Some(t) if p[0] >= t => Action::Stay.code(),
+            _ => greedy,
+        }
+    }
 }
 
 impl RpfPolicy {
@@ -39,7 +76,11 @@ impl RpfPolicy {
         };
         let card = RpfModel::read_card(dir).map_err(model_err)?;
         let model = RpfModel::load(dir, &device).map_err(model_err)?;
-        Ok(Self { model, card })
+        Ok(Self {
+            model,
+            card,
+            stop: StopRule::default(),
+        })
     }
 
     /// A policy from a model in memory (e.g. during training, to validate
@@ -48,7 +89,27 @@ impl RpfPolicy {
     pub fn from_model(model: RpfModel) -> Result<Self, rpf_model::ModelError> {
         let model = model.valid();
         let card = model.card()?;
-        Ok(Self { model, card })
+        Ok(Self {
+            model,
+            card,
+            stop: StopRule::default(),
+        })
+    }
+
+    /// The same network with another stop rule (part of the policy's keys
+    /// when it is not the default).
+    pub fn with_stop_rule(mut self, stop: StopRule) -> Result<Self, EvalError> {
+        stop.validate().map_err(|message| EvalError::Options {
+            policy: "rpf",
+            message,
+        })?;
+        self.stop = stop;
+        Ok(self)
+    }
+
+    /// The stop rule.
+    pub fn stop_rule(&self) -> StopRule {
+        self.stop
     }
 
     /// The model card.
@@ -72,6 +133,12 @@ impl RpfPolicy {
     fn with_options(&self, mut key: serde_json::Value) -> serde_json::Value {
         if self.model.config().clamp_pointer {
             key["clamp_pointer"] = serde_json::Value::Bool(true);
+        }
+        if let Some(t) = self.stop.threshold {
+            key["stop_threshold"] = serde_json::json!(t);
+        }
+        if self.stop.latch {
+            key["stop_latch"] = serde_json::Value::Bool(true);
         }
         key
     }
@@ -97,16 +164,25 @@ pub fn memory_batch(m: &Memory) -> Result<MemoryBatch, rpf_model::ModelError> {
 struct RpfActor<'a> {
     policy: &'a RpfPolicy,
     controller: Controller<'a>,
+    /// The policy has stopped (a latching stop rule and a stay taken).
+    stopped: bool,
 }
 
 impl Actor for RpfActor<'_> {
     fn act(&mut self, obs: &Observation<'_>) -> Result<Action, PolicyError> {
+        if self.stopped {
+            return Ok(Action::Stay);
+        }
         let previous = obs.previous.map(|a| [a.code()]);
         let out = self
             .controller
             .step(&obs.image.rgb, previous.as_ref().map(|p| &p[..]))
             .map_err(|e| self.policy.error(e))?;
-        Action::from_code(out.greedy_action(0)).map_err(|e| self.policy.error(e))
+        let stop = self.policy.stop;
+        let code = stop.choose(&out.probabilities[..4], out.greedy_action(0));
+        let action = Action::from_code(code).map_err(|e| self.policy.error(e))?;
+        self.stopped = stop.latch && action == Action::Stay;
+        Ok(action)
     }
 }
 
@@ -143,6 +219,7 @@ impl Policy for RpfPolicy {
         Ok(Box::new(RpfActor {
             policy: self,
             controller,
+            stopped: false,
         }))
     }
 }

@@ -114,13 +114,23 @@ pub fn collect(dir: &Path) -> Result<BTreeMap<String, BTreeMap<String, EvalResul
         if same > 1 {
             // Checkpoints by their weights (the same in every suite),
             // other policies by the results key.
-            let tag = r
-                .policy
-                .key
+            // A stop rule on the same weights is another policy.
+            let key = &r.policy.key;
+            let tag = key
                 .get("weights_blake3")
                 .and_then(|v| v.as_str())
                 .map_or_else(|| r.key.short(8), |h| h.chars().take(8).collect());
-            name = format!("{name}@{tag}");
+            let threshold = key
+                .get("stop_threshold")
+                .and_then(|v| v.as_f64())
+                .map(|t| format!(" stay>={t:.2}"))
+                .unwrap_or_default();
+            let latch = if key.get("stop_latch").is_some() {
+                " latched"
+            } else {
+                ""
+            };
+            name = format!("{name}@{tag}{threshold}{latch}");
         }
         out.entry(r.manifest.clone())
             .or_default()
