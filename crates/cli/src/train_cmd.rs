@@ -86,6 +86,8 @@ pub(crate) fn stop_on_signals() -> Result<SignalFlag> {
 pub(crate) struct TrainProgress {
     out: PathBuf,
     bar: Option<ProgressBar>,
+    /// The feature cache's bar (frozen-phi runs) and its computed shards.
+    features: Option<(ProgressBar, usize)>,
     smoothed: Option<f64>,
     trained: u64,
 }
@@ -95,6 +97,7 @@ impl TrainProgress {
         Self {
             out: out.to_path_buf(),
             bar: None,
+            features: None,
             smoothed: None,
             trained: 0,
         }
@@ -151,6 +154,36 @@ impl TrainProgress {
                 match &self.bar {
                     Some(b) => b.println(line),
                     None => println!("{line}"),
+                }
+            }
+            Event::Features(f) => {
+                let (bar, computed) = self.features.get_or_insert_with(|| {
+                    let b = crate::progress::progress_bar(
+                        f.total as u64,
+                        "phi features of the training shards",
+                    );
+                    if let Some(t) = &self.bar {
+                        t.set_draw_target(indicatif::ProgressDrawTarget::hidden());
+                    }
+                    (b, 0)
+                });
+                *computed += usize::from(f.computed);
+                bar.set_position(f.done as u64);
+                if f.done == f.total {
+                    bar.finish_and_clear();
+                    let line = format!(
+                        "phi frozen: features of {} shards ({} computed, {} read from the cache)",
+                        f.total,
+                        computed,
+                        f.total - *computed
+                    );
+                    match &self.bar {
+                        Some(b) => {
+                            b.set_draw_target(indicatif::ProgressDrawTarget::stderr());
+                            b.println(line);
+                        }
+                        None => println!("{line}"),
+                    }
                 }
             }
             Event::Checkpoint { .. } => {}

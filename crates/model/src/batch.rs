@@ -45,6 +45,7 @@ use burn::tensor::{Device, Int, Tensor, TensorData};
 use rpf_core::Pose;
 
 use crate::ModelError;
+use crate::features::{FeatureCache, image_key};
 
 /// Number of macro-actions: 0 stay, 1 rotate left, 2 rotate right, 3 forward.
 pub const NUM_ACTIONS: usize = 4;
@@ -470,6 +471,54 @@ impl ImagePacker {
     }
 }
 
+/// Packs the feature rows of selected images: their pixels for phi, or
+/// their cached phi features.
+pub(crate) enum Packer<'a> {
+    /// Pixels, for phi.
+    Images(Box<ImagePacker>),
+    /// Cached features, looked up by image content.
+    Features {
+        cache: &'a FeatureCache,
+        data: Vec<f32>,
+        count: usize,
+        /// Images not in the cache (zeros were packed for them).
+        missing: usize,
+    },
+}
+
+impl Packer<'_> {
+    /// Append one HWC image; returns its row.
+    pub(crate) fn push(&mut self, hwc: &[u8]) -> usize {
+        match self {
+            Packer::Images(p) => p.push(hwc),
+            Packer::Features {
+                cache,
+                data,
+                count,
+                missing,
+            } => {
+                match cache.get(&image_key(hwc)) {
+                    Some(f) => data.extend_from_slice(f),
+                    None => {
+                        *missing += 1;
+                        data.resize(data.len() + cache.dim(), 0.0);
+                    }
+                }
+                *count += 1;
+                *count - 1
+            }
+        }
+    }
+
+    /// Number of packed images.
+    pub(crate) fn len(&self) -> usize {
+        match self {
+            Packer::Images(p) => p.len(),
+            Packer::Features { count, .. } => *count,
+        }
+    }
+}
+
 /// Device tensors of the homing episodes of a batch.
 #[derive(Clone, Debug)]
 pub(crate) struct HomingTensors {
@@ -505,8 +554,12 @@ pub(crate) struct MemoryTensors {
 #[derive(Clone, Debug)]
 pub struct BatchTensors {
     /// `[N, H, W, 3]`: the valid reference images, then the valid
-    /// observations (padding is never encoded). `None` if there are none.
+    /// observations (padding is never encoded). `None` if there are none
+    /// or when `features` holds them.
     pub(crate) images: Option<Tensor<4>>,
+    /// `[N, F]`: the same images' cached phi features (a batch made by
+    /// [`crate::RpfModel::prepare_cached`]), instead of `images`.
+    pub(crate) features: Option<Tensor<2>>,
     /// N, the number of rows of `images`; row N of the feature table is zeros.
     pub(crate) num_images: usize,
     pub(crate) memory: MemoryTensors,
@@ -570,7 +623,7 @@ fn float_tensor<const D: usize>(values: Vec<f32>, shape: [usize; D], device: &De
 pub(crate) fn memory_tensors(
     m: &MemoryBatch,
     visual: bool,
-    packer: &mut ImagePacker,
+    packer: &mut Packer<'_>,
     device: &Device,
 ) -> (MemoryTensors, Option<Vec<i64>>) {
     let (b, j) = (m.num_episodes, m.memory_len);
@@ -697,6 +750,17 @@ pub(crate) fn batch_tensors(
     with_feedback: bool,
     device: &Device,
 ) -> Result<BatchTensors, ModelError> {
+    batch_tensors_with(batch, visual, with_feedback, None, device)
+}
+
+/// [`batch_tensors`], with the images' features from `cache` when given.
+pub(crate) fn batch_tensors_with(
+    batch: &EpisodeBatch,
+    visual: bool,
+    with_feedback: bool,
+    cache: Option<&FeatureCache>,
+    device: &Device,
+) -> Result<BatchTensors, ModelError> {
     batch.validate()?;
     let m = &batch.memory;
     let (b, t, j) = (m.num_episodes, batch.steps, m.memory_len);
@@ -705,7 +769,15 @@ pub(crate) fn batch_tensors(
     }
     let il = m.image_len();
     let capacity = if visual { m.num_references * j } else { 0 } + b * t;
-    let mut packer = ImagePacker::new(m.height, m.width, capacity);
+    let mut packer = match cache {
+        Some(cache) => Packer::Features {
+            cache,
+            data: Vec::with_capacity(capacity * cache.dim()),
+            count: 0,
+            missing: 0,
+        },
+        None => Packer::Images(Box::new(ImagePacker::new(m.height, m.width, capacity))),
+    };
     let (mut memory, mem_rows) = memory_tensors(m, visual, &mut packer, device);
 
     let mut obs_rows = Vec::with_capacity(b * t);
@@ -717,7 +789,23 @@ pub(crate) fn batch_tensors(
         });
     }
     let n = packer.len();
-    let images = packer.finish(m.height, m.width, device);
+    let (images, features) = match packer {
+        Packer::Images(p) => ((*p).finish(m.height, m.width, device), None),
+        Packer::Features {
+            cache,
+            data,
+            missing,
+            ..
+        } => {
+            if missing > 0 {
+                return err(format!(
+                    "{missing} of the batch's {n} images are not in the feature cache"
+                ));
+            }
+            let f = (n > 0).then(|| float_tensor(data, [n, cache.dim()], device));
+            (None, f)
+        }
+    };
     memory.image_rows = mem_rows.map(|rows| resolve_rows(rows, n, device));
 
     let mut good = vec![1.0f32; b * t * NUM_ACTIONS];
@@ -753,6 +841,7 @@ pub(crate) fn batch_tensors(
     });
     Ok(BatchTensors {
         images,
+        features,
         num_images: n,
         memory,
         steps: t,

@@ -55,6 +55,14 @@ pub enum ModelError {
         /// The weights file concerned.
         path: PathBuf,
     },
+    /// A feature cache file is unreadable, corrupted or of another phi.
+    #[error("feature cache: {message}: {}", path.display())]
+    Features {
+        /// What is wrong.
+        message: String,
+        /// The file concerned.
+        path: PathBuf,
+    },
     /// Reading tensor data back to the host failed.
     #[error("tensor data: {0}")]
     Data(String),

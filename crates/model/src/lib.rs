@@ -23,6 +23,7 @@ mod batch;
 mod bench;
 mod config;
 mod error;
+mod features;
 mod init;
 pub mod kernels;
 mod model;
@@ -38,6 +39,7 @@ pub use batch::{
 pub use bench::{BenchOptions, BenchPreset, BenchReport, PhaseTimes, bench_training};
 pub use config::{ModelConfig, Variant};
 pub use error::ModelError;
+pub use features::{FeatureCache, image_key};
 pub use model::{
     Encoder, ForwardOutput, LossOutput, Mlp, NearestNeighbour, PHI_CHUNK_BYTES, Phi, Policy,
     RpfModel, Synthesis, read_weights,

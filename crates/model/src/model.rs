@@ -516,7 +516,7 @@ impl RpfModel {
         &self.phi
     }
 
-    fn check_resolution(&self, height: usize, width: usize) -> Result<(), ModelError> {
+    pub(crate) fn check_resolution(&self, height: usize, width: usize) -> Result<(), ModelError> {
         let c = &self.config;
         if (height, width) != (c.image_height, c.image_width) {
             return Err(ModelError::Resolution {
@@ -728,7 +728,16 @@ impl RpfModel {
     pub fn forward(&self, batch: &BatchTensors) -> ForwardOutput {
         let device = batch.counts.device();
         let (b, t, f) = (batch.memory.batch, batch.steps, self.config.feature_dim);
-        let table = self.feature_table(batch.images.clone(), &device);
+        let table = match &batch.features {
+            Some(f) => Tensor::cat(
+                vec![
+                    f.clone(),
+                    Tensor::zeros([1, self.config.feature_dim], &device),
+                ],
+                0,
+            ),
+            None => self.feature_table(batch.images.clone(), &device),
+        };
         let memory = self.encode_memory(&batch.memory, &table);
         let obs = table.select(0, batch.obs_rows.clone()).reshape([b, t, f]);
         if let Some(logits) = self.nn_logits(&memory, obs.clone()) {

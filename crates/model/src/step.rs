@@ -4,7 +4,7 @@ use burn::tensor::activation::softmax;
 use burn::tensor::{Device, Tensor};
 
 use crate::batch::{
-    FEEDBACK_DIM, ImagePacker, feedback, memory_tensors, observation_tensor, resolve_rows,
+    FEEDBACK_DIM, ImagePacker, Packer, feedback, memory_tensors, observation_tensor, resolve_rows,
 };
 use crate::model::{EncodedMemory, PolicyState, argmax};
 use crate::{MemoryBatch, ModelError, NUM_ACTIONS, RpfModel};
@@ -84,10 +84,17 @@ impl RpfModel {
         }
         let device = self.device();
         let visual = self.variant().uses_visual_memory();
-        let mut packer = ImagePacker::new(h, w, memory.num_references * memory.memory_len);
+        let mut packer = Packer::Images(Box::new(ImagePacker::new(
+            h,
+            w,
+            memory.num_references * memory.memory_len,
+        )));
         let (mut tensors, rows) = memory_tensors(memory, visual, &mut packer, &device);
         let n = packer.len();
-        let images = packer.finish(h, w, &device);
+        let Packer::Images(packer) = packer else {
+            unreachable!("an image packer")
+        };
+        let images = (*packer).finish(h, w, &device);
         tensors.image_rows = rows.map(|r| resolve_rows(r, n, &device));
         let table = self.feature_table(images, &device);
         let encoded = self.encode_memory(&tensors, &table);

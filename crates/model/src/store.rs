@@ -53,10 +53,29 @@ pub struct ModelCard {
 }
 
 /// Hashes parameters in visiting order: path, shape, f32 LE values.
-struct WeightHasher {
+pub(crate) struct WeightHasher {
     hasher: blake3::Hasher,
     path: Vec<String>,
     error: Option<String>,
+}
+
+impl WeightHasher {
+    /// A hasher keyed by `context`.
+    pub(crate) fn new(context: &str) -> Self {
+        Self {
+            hasher: blake3::Hasher::new_derive_key(context),
+            path: Vec::new(),
+            error: None,
+        }
+    }
+
+    /// The hash of every parameter visited.
+    pub(crate) fn finish(self) -> Result<ContentHash, ModelError> {
+        if let Some(e) = self.error {
+            return Err(ModelError::Data(e));
+        }
+        Ok(ContentHash(*self.hasher.finalize().as_bytes()))
+    }
 }
 
 impl ModuleVisitor for WeightHasher {
@@ -102,16 +121,9 @@ impl RpfModel {
 
     /// blake3 of the parameter values (see the module docs of `store`).
     pub fn weights_hash(&self) -> Result<ContentHash, ModelError> {
-        let mut v = WeightHasher {
-            hasher: blake3::Hasher::new_derive_key("rpf model weights v1"),
-            path: Vec::new(),
-            error: None,
-        };
+        let mut v = WeightHasher::new("rpf model weights v1");
         self.visit(&mut v);
-        if let Some(e) = v.error {
-            return Err(ModelError::Data(e));
-        }
-        Ok(ContentHash(*v.hasher.finalize().as_bytes()))
+        v.finish()
     }
 
     /// The card that [`RpfModel::save`] would write for the current weights,

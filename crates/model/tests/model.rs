@@ -868,3 +868,137 @@ fn the_localisation_loss_trains_the_match_and_needs_a_localising_model() {
     });
     assert!(last < 0.35 * first, "localisation loss {first} -> {last}");
 }
+
+/// Every image of a batch (references and observations), back to back.
+fn all_images(batch: &EpisodeBatch) -> Vec<u8> {
+    let mut v = batch.memory.ref_images.clone();
+    v.extend_from_slice(&batch.observations);
+    v
+}
+
+#[test]
+fn cached_features_give_the_forward_of_phi_and_leave_phi_without_gradients() {
+    use rpf_model::FeatureCache;
+    let batch = ragged_batch();
+    for v in [Variant::Rpf, Variant::NoVisualMemory] {
+        let config = ModelConfig {
+            previous_action: true,
+            clamp_pointer: true,
+            ..tiny(v)
+        };
+        let model = RpfModel::new(&config, &autodiff()).unwrap();
+        let mut cache = FeatureCache::new(model.phi_hash().unwrap(), config.feature_dim);
+        // A batch with an image missing from the cache is refused.
+        model
+            .fill_cache(&mut cache, &batch.memory.ref_images[..16 * 16 * 3])
+            .unwrap();
+        let e = model.prepare_cached(&batch, &cache).unwrap_err();
+        assert!(e.to_string().contains("not in the feature cache"), "{e}");
+        model.fill_cache(&mut cache, &all_images(&batch)).unwrap();
+        let n = cache.len();
+        model.fill_cache(&mut cache, &all_images(&batch)).unwrap();
+        assert_eq!(cache.len(), n, "images already cached are not added again");
+
+        let full = model.prepare(&batch).unwrap();
+        let cached = model.prepare_cached(&batch, &cache).unwrap();
+        assert_eq!(full.num_images(), cached.num_images());
+        let (a, b) = (model.forward(&full), model.forward(&cached));
+        assert_close(
+            &host(a.logits.clone()),
+            &host(b.logits.clone()),
+            1e-4,
+            "logits",
+        );
+        assert_close(&host(a.eta.clone()), &host(b.eta.clone()), 1e-4, "eta");
+        let la = model.loss(&a, &full).unwrap();
+        let lb = model.loss(&b, &cached).unwrap();
+        assert_close(&host(la.loss.clone()), &host(lb.loss.clone()), 1e-5, "loss");
+        assert_eq!(la.accuracy, lb.accuracy);
+
+        // Gradients reach everything but phi.
+        let grads = lb.loss.backward();
+        let mut check = GradCheck {
+            grads: &grads,
+            path: Vec::new(),
+            missing: Vec::new(),
+            seen: Vec::new(),
+        };
+        model.visit(&mut check);
+        assert!(
+            check.missing.iter().all(|p| p.starts_with("phi.")),
+            "{v}: no gradient for {:?}",
+            check.missing
+        );
+        let phi: Vec<&String> = check
+            .seen
+            .iter()
+            .filter(|p| p.starts_with("phi."))
+            .collect();
+        assert!(phi.len() >= 4, "{:?}", check.seen);
+        assert_eq!(
+            check.missing.len(),
+            phi.len(),
+            "no phi parameter gets a gradient"
+        );
+        assert!(check.seen.len() > phi.len() + 4, "{v}: {:?}", check.seen);
+    }
+}
+
+#[test]
+fn a_feature_file_round_trips_and_corrupted_or_foreign_files_are_refused() {
+    use rpf_model::FeatureCache;
+    let t = tempfile::tempdir().unwrap();
+    let batch = ragged_batch();
+    let config = tiny(Variant::Rpf);
+    let model = RpfModel::new(&config, &plain()).unwrap();
+    let phi = model.phi_hash().unwrap();
+    let mut cache = FeatureCache::new(phi, config.feature_dim);
+    model.fill_cache(&mut cache, &all_images(&batch)).unwrap();
+    let path = t.path().join("f/shard.features");
+    cache.write_file(&path).unwrap();
+    let back = FeatureCache::read_file(&path, phi, config.feature_dim).unwrap();
+    assert_eq!(back.len(), cache.len());
+    assert_eq!(
+        back.to_bytes(),
+        cache.to_bytes(),
+        "same entries, same bytes"
+    );
+    let key = rpf_model::image_key(&batch.observations[..16 * 16 * 3]);
+    assert_eq!(back.get(&key), cache.get(&key));
+    assert!(back.get(&key).is_some());
+
+    // Another phi (other seed): another hash, its features refused.
+    let other = RpfModel::new(
+        &ModelConfig {
+            seed: 8,
+            ..config.clone()
+        },
+        &plain(),
+    )
+    .unwrap();
+    assert_ne!(other.phi_hash().unwrap(), phi);
+    assert!(other.check_cache(&cache).is_err());
+    let e =
+        FeatureCache::read_file(&path, other.phi_hash().unwrap(), config.feature_dim).unwrap_err();
+    assert!(e.to_string().contains("shard.features"), "{e}");
+    // Only phi counts: a model with the same phi and another controller.
+    let same_phi = RpfModel::new(
+        &ModelConfig {
+            gru_hidden: 12,
+            ..config.clone()
+        },
+        &plain(),
+    )
+    .unwrap();
+    assert_eq!(same_phi.phi_hash().unwrap(), phi);
+
+    let mut bytes = std::fs::read(&path).unwrap();
+    let mid = bytes.len() / 2;
+    bytes[mid] ^= 1;
+    std::fs::write(&path, &bytes).unwrap();
+    let e = FeatureCache::read_file(&path, phi, config.feature_dim).unwrap_err();
+    assert!(e.to_string().contains("checksum"), "{e}");
+    std::fs::write(&path, b"not features").unwrap();
+    let e = FeatureCache::read_file(&path, phi, config.feature_dim).unwrap_err();
+    assert!(e.to_string().contains("header"), "{e}");
+}

@@ -247,6 +247,27 @@ pub struct TrainConfig {
     pub checkpoint: CheckpointConfig,
     /// Validation.
     pub val: ValConfig,
+    /// `[features]`: train with phi frozen on its cached features (absent:
+    /// phi trains with the rest, as in every run before the section).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub features: Option<FeaturesConfig>,
+}
+
+/// `[features]`: phi is frozen at the weights of `model.init` and the rest
+/// of the network trains on phi's features of the training images,
+/// computed once per shard and kept under `cache` (content-addressed by
+/// phi's weights and the shard file), instead of running phi at every
+/// step.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FeaturesConfig {
+    /// Root of the feature files: `<cache>/<phi hash>/<shard file hash>.features`.
+    #[serde(default = "default_features_cache")]
+    pub cache: PathBuf,
+}
+
+fn default_features_cache() -> PathBuf {
+    PathBuf::from("datasets/features")
 }
 
 /// Why writing out a config cannot fail.
@@ -389,6 +410,11 @@ impl TrainConfig {
         }
         if self.val.closed_loop_episodes > 0 && self.val.closed_loop_houses == 0 {
             return Err("val.closed_loop_houses must be positive".into());
+        }
+        if self.features.is_some() && self.model.init.is_none() {
+            return Err(
+                "[features] freezes phi at the weights of model.init, which is not set".into(),
+            );
         }
         self.model_config()
             .validate()

@@ -50,6 +50,7 @@ pub mod checkpoint;
 pub mod config;
 pub mod data;
 pub mod error;
+pub mod features;
 pub mod metrics;
 pub mod run;
 pub mod stop;

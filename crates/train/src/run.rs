@@ -25,6 +25,7 @@ use crate::checkpoint::{self, Best, TrainState};
 use crate::config::TrainConfig;
 use crate::data::{Cursor, DataOrder, DatasetSource, EpisodeStream};
 use crate::error::TrainError;
+use crate::features::{ShardFeatures, load_features};
 use crate::metrics::{Jsonl, METRICS_FILE, StepRecord, VAL_FILE, ValRecord};
 use crate::stop::Stop;
 
@@ -116,6 +117,9 @@ pub enum Event<'a> {
         /// Whether it resumed from a checkpoint.
         resumed: bool,
     },
+    /// The feature file of one training shard was read or computed (runs
+    /// with `[features]`, before the first step).
+    Features(ShardFeatures),
     /// A training step finished.
     Step(&'a StepRecord),
     /// A validation finished.
@@ -325,9 +329,32 @@ pub fn train(
     }
 
     let source = DatasetSource::new(&manifest, &cfg.data.datasets, image);
+    // Frozen phi: its features of every training image, before the first step.
+    let features = match &cfg.features {
+        Some(f) => {
+            let no_stop = std::sync::atomic::AtomicBool::new(false);
+            let mut report = |s: ShardFeatures| on_event(Event::Features(s));
+            Some(load_features(
+                &model,
+                &manifest,
+                &source,
+                &f.cache,
+                &no_stop,
+                &mut report,
+            )?)
+        }
+        None => None,
+    };
     let mut stream = EpisodeStream::start(order.clone(), source, cursor)?;
     while progress.step < total {
-        let (updated, rec) = step::step(cfg, model, &mut optim, &mut stream, &progress)?;
+        let (updated, rec) = step::step(
+            cfg,
+            model,
+            &mut optim,
+            &mut stream,
+            &progress,
+            features.as_ref(),
+        )?;
         model = updated;
         progress.stepped(&rec);
         metrics.append(&rec)?;

@@ -456,3 +456,118 @@ fn mismatched_inputs_are_refused_with_the_file_named() {
     let r = run(&cfg, &out, Mode::Resume).unwrap();
     assert_eq!(r.step, 1);
 }
+
+#[test]
+fn a_frozen_phi_run_trains_all_but_phi_on_cached_features_and_reuses_them() {
+    use rpf_train::run::Event as E;
+    let t = tempfile::tempdir().unwrap();
+    let init = t.path().join("init");
+    let base = config(
+        &datasets(),
+        &["steps=2", "val.every=0", "checkpoint.every=0"],
+    );
+    run(&base, &init, Mode::Fresh).unwrap();
+    let cache = t.path().join("features");
+    let frozen = |steps: &str| {
+        config(
+            &datasets(),
+            &[
+                steps,
+                "batch_size=3",
+                "val.every=0",
+                "checkpoint.every=0",
+                &format!("model.init=\"{}\"", init.join("model").display()),
+                &format!("features.cache=\"{}\"", cache.display()),
+            ],
+        )
+    };
+    let cfg = frozen("steps=6");
+    let shards = DatasetManifest::read(&fixture().manifest)
+        .unwrap()
+        .shards
+        .len();
+    let train_with_events = |out: &Path| {
+        let mut seen = Vec::new();
+        train(&cfg, out, Mode::Fresh, &AtomicBool::new(false), &mut |e| {
+            if let E::Features(f) = e {
+                seen.push(f);
+            }
+        })
+        .map(|_| seen)
+    };
+    let (a, b) = (t.path().join("a"), t.path().join("b"));
+    let first = train_with_events(&a).unwrap();
+    assert_eq!(first.len(), shards);
+    assert!(first.iter().all(|f| f.computed && f.total == shards));
+
+    let start = RpfModel::load(
+        &init.join("model"),
+        &rpf_model::burn::tensor::Device::flex(),
+    )
+    .unwrap();
+    let end = RpfModel::load(&a.join("model"), &rpf_model::burn::tensor::Device::flex()).unwrap();
+    let phi = start.phi_hash().unwrap();
+    assert_eq!(end.phi_hash().unwrap(), phi, "phi is frozen");
+    assert_ne!(
+        end.weights_hash().unwrap(),
+        start.weights_hash().unwrap(),
+        "the rest trained"
+    );
+    let files: Vec<PathBuf> = std::fs::read_dir(cache.join(phi.to_hex()))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    assert_eq!(files.len(), shards, "{files:?}");
+
+    // A second run reads every shard's features from the cache and makes
+    // the same losses and weights.
+    let second = train_with_events(&b).unwrap();
+    assert!(second.iter().all(|f| !f.computed), "{second:?}");
+    assert_eq!(losses(&a), losses(&b));
+    let again = RpfModel::load(&b.join("model"), &rpf_model::burn::tensor::Device::flex()).unwrap();
+    assert_eq!(again.weights_hash().unwrap(), end.weights_hash().unwrap());
+
+    // The cached features are phi's: a run of the full network's step on
+    // the same batches differs (phi trains there).
+    let full = config(
+        &datasets(),
+        &[
+            "steps=6",
+            "batch_size=3",
+            "val.every=0",
+            "checkpoint.every=0",
+            &format!("model.init=\"{}\"", init.join("model").display()),
+        ],
+    );
+    let c = t.path().join("c");
+    run(&full, &c, Mode::Fresh).unwrap();
+    let l = losses(&c);
+    assert!(
+        (l[0] - losses(&a)[0]).abs() < 1e-4,
+        "same first step: {l:?} vs {:?}",
+        losses(&a)
+    );
+    let trained =
+        RpfModel::load(&c.join("model"), &rpf_model::burn::tensor::Device::flex()).unwrap();
+    assert_ne!(trained.phi_hash().unwrap(), phi);
+
+    // A corrupted feature file stops the run, naming it.
+    let mut bytes = std::fs::read(&files[0]).unwrap();
+    let mid = bytes.len() / 2;
+    bytes[mid] ^= 0xff;
+    std::fs::write(&files[0], &bytes).unwrap();
+    let e = run(&cfg, &t.path().join("d"), Mode::Fresh).unwrap_err();
+    let text = e.to_string();
+    assert!(
+        text.contains("checksum") && text.contains(&*files[0].to_string_lossy()),
+        "{text}"
+    );
+
+    // Frozen phi needs the weights to freeze.
+    let e = TrainConfig::read(
+        &repo().join("configs/train/tiny.toml"),
+        &[format!("features.cache=\"{}\"", cache.display())],
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("model.init"), "{e}");
+}

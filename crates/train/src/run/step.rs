@@ -3,8 +3,8 @@
 
 use std::time::Instant;
 
-use rpf_model::RpfModel;
 use rpf_model::burn::optim::{GradientsParams, ModuleOptimizer};
+use rpf_model::{FeatureCache, RpfModel};
 
 use super::Progress;
 use crate::config::TrainConfig;
@@ -14,21 +14,26 @@ use crate::metrics::StepRecord;
 use crate::validate::{host, pointer_lag, scalar};
 
 /// Step `model` once after `progress.step` steps: returns the updated model
-/// and the step's record. A non-finite loss stops the run before the
-/// update.
+/// and the step's record. With `features` (a frozen-phi run) the batch's
+/// feature table comes from them, so phi gets no gradient and stays as it
+/// is. A non-finite loss stops the run before the update.
 pub(super) fn step(
     cfg: &TrainConfig,
     model: RpfModel,
     optim: &mut ModuleOptimizer,
     stream: &mut EpisodeStream,
     progress: &Progress,
+    features: Option<&FeatureCache>,
 ) -> Result<(RpfModel, StepRecord), TrainError> {
     let t0 = Instant::now();
     let records = stream.next_episodes(cfg.batch_size)?;
     let step = progress.step + 1;
     let lr = cfg.optim.lr_at(step, cfg.steps);
     let batch = make_batch(&records)?;
-    let tensors = model.prepare(&batch)?;
+    let tensors = match features {
+        Some(f) => model.prepare_cached(&batch, f)?,
+        None => model.prepare(&batch)?,
+    };
     let output = model.forward(&tensors);
     let loss = model.loss(&output, &tensors)?;
     let value = scalar(loss.loss.clone())?;
