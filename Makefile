@@ -10,7 +10,7 @@ TRAIN_HOUSES ?= 8
 VAL_HOUSES ?= 2
 TEST_HOUSES ?= 10
 
-.PHONY: all build scenes datagen train train-variants train-long data-houses32 train-houses32 train-pointer train-dagger train-dagger2 dagger dagger-feedback dagger-localize python test-python eval eval-baselines eval-rpf report trajectories \
+.PHONY: all build scenes datagen train train-variants train-long data-houses32 train-houses32 train-pointer train-dagger train-dagger2 dagger dagger-feedback dagger-localize train-feedback-long train-frozen dagger-frozen python test-python eval eval-baselines eval-rpf report trajectories \
 	paper paper-data paper-train test lint fmt bench clean-data
 
 all: scenes datagen train eval report trajectories
@@ -96,6 +96,18 @@ dagger-feedback: scenes
 	$(RPF) datagen --config configs/datagen/houses32-stay.toml
 	$(RPF) datagen --config configs/datagen/default-val.toml
 	$(RPF) dagger --config configs/dagger/houses32-feedback.toml --out runs/feedback
+
+# After dagger-feedback: round 23 (its best validation round) trained 3,000
+# more steps on all rounds' data, then its controller 15,000 steps with phi
+# frozen on cached features, then DAgger rounds with phi frozen.
+train-feedback-long: dagger-feedback
+	$(RPF) train --config configs/train/feedback-long.toml --out runs/feedback-long --resume
+
+train-frozen: train-feedback-long
+	$(RPF) train --config configs/train/feedback-frozen.toml --out runs/feedback-frozen --resume
+
+dagger-frozen: train-frozen
+	$(RPF) dagger --config configs/dagger/houses32-frozen.toml --out runs/frozen
 
 dagger-localize: scenes
 	$(RPF) datagen --config configs/datagen/houses32-stay.toml
