@@ -183,6 +183,20 @@ struct GradCheck<'a> {
     seen: Vec<String>,
 }
 
+impl<'a> GradCheck<'a> {
+    /// Visit `model`'s parameters against `grads`.
+    fn of(model: &RpfModel, grads: &'a burn::tensor::Gradients) -> Self {
+        let mut check = GradCheck {
+            grads,
+            path: Vec::new(),
+            missing: Vec::new(),
+            seen: Vec::new(),
+        };
+        model.visit(&mut check);
+        check
+    }
+}
+
 impl ModuleVisitor for GradCheck<'_> {
     fn enter_module(&mut self, name: &str, _container_type: &str) {
         self.path.push(name.to_string());
@@ -214,13 +228,7 @@ fn every_parameter_receives_a_gradient() {
         let t = model.prepare(&batch).unwrap();
         let loss = model.loss(&model.forward(&t), &t).unwrap();
         let grads = loss.loss.backward();
-        let mut check = GradCheck {
-            grads: &grads,
-            path: Vec::new(),
-            missing: Vec::new(),
-            seen: Vec::new(),
-        };
-        model.visit(&mut check);
+        let check = GradCheck::of(&model, &grads);
         assert!(check.seen.len() > 8, "{v}: only {:?}", check.seen);
         assert!(
             check.seen.contains(&"phi.convs.0.weight".to_string()),
@@ -805,13 +813,7 @@ fn a_localised_pointer_gets_gradients_and_learns_to_point() {
     let t = model.prepare(&batch).unwrap();
     let loss = model.loss(&model.forward(&t), &t).unwrap();
     let grads = loss.loss.backward();
-    let mut check = GradCheck {
-        grads: &grads,
-        path: Vec::new(),
-        missing: Vec::new(),
-        seen: Vec::new(),
-    };
-    model.visit(&mut check);
+    let check = GradCheck::of(&model, &grads);
     for p in [
         "localize.query.weight",
         "localize.key.weight",
@@ -917,13 +919,7 @@ fn cached_features_give_the_forward_of_phi_and_leave_phi_without_gradients() {
 
         // Gradients reach everything but phi.
         let grads = lb.loss.backward();
-        let mut check = GradCheck {
-            grads: &grads,
-            path: Vec::new(),
-            missing: Vec::new(),
-            seen: Vec::new(),
-        };
-        model.visit(&mut check);
+        let check = GradCheck::of(&model, &grads);
         assert!(
             check.missing.iter().all(|p| p.starts_with("phi.")),
             "{v}: no gradient for {:?}",
