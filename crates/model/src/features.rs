@@ -222,6 +222,42 @@ impl RpfModel {
         v.finish()
     }
 
+    /// This model with phi's weights replaced by `other`'s (which must have
+    /// the same phi: conv widths, image size, fc_hidden and feature_dim;
+    /// the variants may differ).
+    pub fn with_phi_from(mut self, other: &RpfModel) -> Result<Self, ModelError> {
+        let (a, b) = (self.config(), other.config());
+        if (
+            a.conv_widths.as_slice(),
+            a.image_height,
+            a.image_width,
+            a.fc_hidden,
+            a.feature_dim,
+        ) != (
+            b.conv_widths.as_slice(),
+            b.image_height,
+            b.image_width,
+            b.fc_hidden,
+            b.feature_dim,
+        ) {
+            return Err(ModelError::Config(format!(
+                "phi of a {} model at {}x{} (fc {}, features {}) does not fit a {} model at {}x{} (fc {}, features {})",
+                b.widths_label(),
+                b.image_height,
+                b.image_width,
+                b.fc_hidden,
+                b.feature_dim,
+                a.widths_label(),
+                a.image_height,
+                a.image_width,
+                a.fc_hidden,
+                a.feature_dim
+            )));
+        }
+        self.phi = other.phi().clone();
+        Ok(self)
+    }
+
     /// phi of `images` (`n` HWC images of the model's resolution, back to
     /// back), without gradients: `n x feature_dim` values, row-major.
     pub fn encode_images(&self, images: &[u8], n: usize) -> Result<Vec<f32>, ModelError> {

@@ -381,7 +381,7 @@ impl Localizer {
 /// variant does not use are absent).
 #[derive(Module, Debug)]
 pub struct RpfModel {
-    phi: Phi,
+    pub(crate) phi: Phi,
     psi: Option<Mlp>,
     synthesis: Option<Synthesis>,
     encoder: Option<Encoder>,

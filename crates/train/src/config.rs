@@ -52,6 +52,11 @@ pub struct ModelSection {
     /// previous DAgger round's `RUN_DIR/model`) instead of a fresh
     /// initialisation. Its architecture must match this section.
     pub init: Option<PathBuf>,
+    /// Start from fresh weights but phi's from this saved model directory
+    /// (any variant with the same phi: widths, image size, fc_hidden,
+    /// feature_dim), e.g. to train another variant's controller on the
+    /// same frozen phi. Not with `init`.
+    pub init_phi: Option<PathBuf>,
 }
 
 /// Learning-rate schedule after the warm-up.
@@ -411,9 +416,13 @@ impl TrainConfig {
         if self.val.closed_loop_episodes > 0 && self.val.closed_loop_houses == 0 {
             return Err("val.closed_loop_houses must be positive".into());
         }
-        if self.features.is_some() && self.model.init.is_none() {
+        if self.model.init.is_some() && self.model.init_phi.is_some() {
+            return Err("model.init and model.init_phi exclude each other".into());
+        }
+        if self.features.is_some() && self.model.init.is_none() && self.model.init_phi.is_none() {
             return Err(
-                "[features] freezes phi at the weights of model.init, which is not set".into(),
+                "[features] freezes phi at the weights of model.init (or model.init_phi), which is not set"
+                    .into(),
             );
         }
         self.model_config()

@@ -88,6 +88,9 @@ pub struct RunRecord {
     pub val_episodes_hash: Option<ContentHash>,
     /// The initial weights, when not freshly initialised.
     pub init: Option<InitRef>,
+    /// The model phi's initial weights came from (`model.init_phi`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub init_phi: Option<InitRef>,
     /// Code version.
     pub code_version: String,
     /// Start time, seconds since the Unix epoch (not part of any hash).

@@ -571,3 +571,69 @@ fn a_frozen_phi_run_trains_all_but_phi_on_cached_features_and_reuses_them() {
     .unwrap_err();
     assert!(e.to_string().contains("model.init"), "{e}");
 }
+
+#[test]
+fn init_phi_starts_another_variant_from_a_models_phi_and_trains_it_frozen() {
+    let t = tempfile::tempdir().unwrap();
+    let source = t.path().join("source");
+    let base = config(
+        &datasets(),
+        &["steps=2", "val.every=0", "checkpoint.every=0"],
+    );
+    run(&base, &source, Mode::Fresh).unwrap();
+    let device = rpf_model::burn::tensor::Device::flex();
+    let phi = RpfModel::load(&source.join("model"), &device)
+        .unwrap()
+        .phi_hash()
+        .unwrap();
+    let from_phi = |extra: &[&str]| {
+        let mut o = vec![
+            "steps=3",
+            "val.every=0",
+            "checkpoint.every=0",
+            "model.variant=\"no-visual-memory\"",
+        ];
+        o.extend_from_slice(extra);
+        config(&datasets(), &o)
+    };
+    let init_phi = format!("model.init_phi=\"{}\"", source.join("model").display());
+    let cache = format!("features.cache=\"{}\"", t.path().join("features").display());
+    let cfg = from_phi(&[&init_phi, &cache]);
+    let out = t.path().join("nvm");
+    run(&cfg, &out, Mode::Fresh).unwrap();
+    let trained = RpfModel::load(&out.join("model"), &device).unwrap();
+    assert_eq!(trained.config().variant, rpf_model::Variant::NoVisualMemory);
+    assert_eq!(
+        trained.phi_hash().unwrap(),
+        phi,
+        "phi from the source, frozen"
+    );
+    let record: RunRecord =
+        serde_json::from_slice(&std::fs::read(out.join("run.json")).unwrap()).unwrap();
+    assert!(record.init.is_none());
+    assert!(record.init_phi.is_some());
+    // Without [features] phi starts from the source and trains.
+    let free = t.path().join("free");
+    run(&from_phi(&[&init_phi]), &free, Mode::Fresh).unwrap();
+    let moved = RpfModel::load(&free.join("model"), &device).unwrap();
+    assert_ne!(moved.phi_hash().unwrap(), phi);
+
+    // A phi of another shape, or both init and init_phi, are refused.
+    let e = run(
+        &from_phi(&[&init_phi, "model.feature_dim=8"]),
+        &t.path().join("bad"),
+        Mode::Fresh,
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("does not fit"), "{e}");
+    assert!(!t.path().join("bad").exists(), "nothing written");
+    let both = TrainConfig::read(
+        &repo().join("configs/train/tiny.toml"),
+        &[
+            init_phi.clone(),
+            format!("model.init=\"{}\"", source.join("model").display()),
+        ],
+    )
+    .unwrap_err();
+    assert!(both.to_string().contains("exclude"), "{both}");
+}

@@ -18,8 +18,9 @@ use super::ModelSection;
 
 /// The `ModelConfig` field the section leaves out.
 const SEED: &str = "seed";
-/// The section's own field.
+/// The section's own fields.
 const INIT: &str = "init";
+const INIT_PHI: &str = "init_phi";
 
 impl<'de> Deserialize<'de> for ModelSection {
     fn deserialize<D: Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
@@ -29,14 +30,22 @@ impl<'de> Deserialize<'de> for ModelSection {
                 "model.seed is not a setting: the root `seed` seeds the model",
             ));
         }
-        let init = table
-            .remove(INIT)
-            .map(PathBuf::deserialize)
-            .transpose()
-            .map_err(|e| D::Error::custom(format!("model.init: {e}")))?;
+        let mut path = |key: &str| {
+            table
+                .remove(key)
+                .map(PathBuf::deserialize)
+                .transpose()
+                .map_err(|e| D::Error::custom(format!("model.{key}: {e}")))
+        };
+        let init = path(INIT)?;
+        let init_phi = path(INIT_PHI)?;
         let config =
             ModelConfig::deserialize(toml::Value::Table(table)).map_err(D::Error::custom)?;
-        Ok(Self { config, init })
+        Ok(Self {
+            config,
+            init,
+            init_phi,
+        })
     }
 }
 
@@ -45,6 +54,7 @@ impl Serialize for ModelSection {
         self.config.serialize(Section {
             out: serializer,
             init: self.init.as_deref(),
+            init_phi: self.init_phi.as_deref(),
         })
     }
 }
@@ -53,12 +63,14 @@ impl Serialize for ModelSection {
 struct Section<'a, S> {
     out: S,
     init: Option<&'a Path>,
+    init_phi: Option<&'a Path>,
 }
 
 /// The section's fields, passed on to the real serializer.
 struct Fields<'a, S> {
     out: S,
     init: Option<&'a Path>,
+    init_phi: Option<&'a Path>,
 }
 
 impl<S: SerializeStruct> SerializeStruct for Fields<'_, S> {
@@ -78,9 +90,11 @@ impl<S: SerializeStruct> SerializeStruct for Fields<'_, S> {
     }
 
     fn end(mut self) -> Result<S::Ok, S::Error> {
-        match self.init {
-            Some(init) => self.out.serialize_field(INIT, init)?,
-            None => self.out.skip_field(INIT)?,
+        for (key, value) in [(INIT, self.init), (INIT_PHI, self.init_phi)] {
+            match value {
+                Some(path) => self.out.serialize_field(key, path)?,
+                None => self.out.skip_field(key)?,
+            }
         }
         self.out.end()
     }
@@ -119,10 +133,13 @@ impl<'a, S: Serializer> Serializer for Section<'a, S> {
         name: &'static str,
         len: usize,
     ) -> Result<Self::SerializeStruct, S::Error> {
-        let len = len.saturating_sub(1) + usize::from(self.init.is_some());
+        let len = len.saturating_sub(1)
+            + usize::from(self.init.is_some())
+            + usize::from(self.init_phi.is_some());
         Ok(Fields {
             out: self.out.serialize_struct(name, len)?,
             init: self.init,
+            init_phi: self.init_phi,
         })
     }
 
@@ -221,6 +238,17 @@ init = \"runs/a/model\"
                 .unwrap()
                 .starts_with("[model]\nvariant = \"rpf\"\n")
         );
+    }
+
+    #[test]
+    fn init_phi_follows_init_and_is_left_out_when_unset() {
+        let text = SECTION.replace("init = \"runs/a/model\"\n", "init_phi = \"runs/b/model\"\n");
+        let d: Doc = toml::from_str(&text).unwrap();
+        assert_eq!(d.model.init, None);
+        assert_eq!(d.model.init_phi.as_deref(), Some(Path::new("runs/b/model")));
+        assert_eq!(toml::to_string(&d).unwrap(), text);
+        let d: Doc = toml::from_str(SECTION).unwrap();
+        assert!(!toml::to_string(&d).unwrap().contains("init_phi"));
     }
 
     #[test]

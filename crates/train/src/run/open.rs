@@ -189,6 +189,16 @@ fn create(
         }
         None => None,
     };
+    let init_phi = match &cfg.model.init_phi {
+        Some(dir) => {
+            let (_, card) = load_phi_source(cfg, dir, &Device::flex())?;
+            Some(InitRef {
+                dir: dir.clone(),
+                weights_blake3: card.weights_blake3,
+            })
+        }
+        None => None,
+    };
     std::fs::create_dir_all(out).map_err(io_err("creating run directory", out))?;
     let closed_loop = if closed_loop_on(cfg) {
         // At the training data's camera.
@@ -215,6 +225,7 @@ fn create(
         val_dataset: inputs.val.as_ref().map(|(p, m)| dataset_ref(p, m)),
         val_episodes_hash: closed_loop.as_ref().map(|m| m.hash()),
         init,
+        init_phi,
         code_version: code_version(),
         started_unix_s: std::time::SystemTime::now()
             .duration_since(std::time::UNIX_EPOCH)
@@ -392,6 +403,25 @@ fn load_init(
     Ok((model, card))
 }
 
+/// The model of `model.init_phi`, whose phi must fit the config's.
+fn load_phi_source(
+    cfg: &TrainConfig,
+    dir: &Path,
+    device: &Device,
+) -> Result<(RpfModel, ModelCard), TrainError> {
+    let saved = |source| TrainError::SavedModel {
+        source,
+        path: dir.to_path_buf(),
+    };
+    let card = RpfModel::read_card(dir).map_err(saved)?;
+    let model = RpfModel::load(dir, device).map_err(saved)?;
+    // Refuse a phi of another shape before the run directory is made.
+    RpfModel::new(&cfg.model_config(), device)?
+        .with_phi_from(&model)
+        .map_err(|e| invalid("model.init_phi", dir, e.to_string()))?;
+    Ok((model, card))
+}
+
 /// The model, optimizer and state to start from: the checkpoint `found`
 /// (which must belong to the run), or else the initial model (`model.init`,
 /// whose weights must be those the run was started with) or fresh weights.
@@ -425,7 +455,25 @@ fn restore(
             }
             m
         }
-        None => RpfModel::new(&cfg.model_config(), device)?,
+        None => {
+            let fresh = RpfModel::new(&cfg.model_config(), device)?;
+            match &cfg.model.init_phi {
+                Some(dir) => {
+                    let (source, card) = load_phi_source(cfg, dir, device)?;
+                    if record.init_phi.as_ref().map(|i| i.weights_blake3)
+                        != Some(card.weights_blake3)
+                    {
+                        return Err(invalid(
+                            "model.init_phi",
+                            dir,
+                            "its weights changed since the run was started".into(),
+                        ));
+                    }
+                    fresh.with_phi_from(&source)?
+                }
+                None => fresh,
+            }
+        }
     };
     Ok((model, optimizer(cfg), None))
 }
