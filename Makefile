@@ -10,7 +10,7 @@ TRAIN_HOUSES ?= 8
 VAL_HOUSES ?= 2
 TEST_HOUSES ?= 10
 
-.PHONY: all build scenes datagen train train-variants train-long data-houses32 train-houses32 train-pointer train-dagger train-dagger2 dagger dagger-feedback dagger-localize train-feedback-long train-frozen dagger-frozen python test-python eval eval-baselines eval-rpf report trajectories \
+.PHONY: all build scenes datagen train train-variants train-long data-houses32 train-houses32 train-pointer train-dagger train-dagger2 dagger dagger-feedback dagger-localize train-feedback-long train-frozen dagger-frozen train-frozen-fresh python test-python eval eval-baselines eval-rpf report trajectories \
 	paper paper-data paper-train test lint fmt bench clean-data
 
 all: scenes datagen train eval report trajectories
@@ -108,6 +108,12 @@ train-frozen: train-feedback-long
 
 dagger-frozen: train-frozen
 	$(RPF) dagger --config configs/dagger/houses32-frozen.toml --out runs/frozen
+
+# The visual memory's share on equal terms: fresh RPF and no-visual-memory
+# controllers on the long run's frozen phi, same data, same steps.
+train-frozen-fresh: train-feedback-long
+	$(RPF) train --config configs/train/frozen-fresh-rpf.toml --out runs/frozen-fresh-rpf --resume
+	$(RPF) train --config configs/train/frozen-fresh-nvm.toml --out runs/frozen-fresh-nvm --resume
 
 dagger-localize: scenes
 	$(RPF) datagen --config configs/datagen/houses32-stay.toml
