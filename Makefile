@@ -108,6 +108,7 @@ train-frozen: train-feedback-long
 
 dagger-frozen: train-frozen
 	$(RPF) dagger --config configs/dagger/houses32-frozen.toml --out runs/frozen
+	$(RPF) train --config configs/train/frozen-long.toml --out runs/frozen-long --resume
 
 # The visual memory's share on equal terms: fresh RPF and no-visual-memory
 # controllers on the long run's frozen phi, same data, same steps.
