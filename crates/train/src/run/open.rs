@@ -179,25 +179,13 @@ fn create(
             "it already holds a run: pass --resume to continue it, or choose another output directory".into(),
         ));
     }
-    let init = match &cfg.model.init {
-        Some(dir) => {
-            let (_, card) = load_init(cfg, dir, &Device::flex())?;
-            Some(InitRef {
-                dir: dir.clone(),
-                weights_blake3: card.weights_blake3,
-            })
-        }
-        None => None,
-    };
-    let init_phi = match &cfg.model.init_phi {
-        Some(dir) => {
-            let (_, card) = load_phi_source(cfg, dir, &Device::flex())?;
-            Some(InitRef {
-                dir: dir.clone(),
-                weights_blake3: card.weights_blake3,
-            })
-        }
-        None => None,
+    // The starting model is loaded (and checked against the config)
+    // before the run directory is made.
+    let (_, start) = starting_model(cfg, &Device::flex())?;
+    let (init, init_phi) = match start {
+        Some((Start::Init, r)) => (Some(r), None),
+        Some((Start::Phi, r)) => (None, Some(r)),
+        None => (None, None),
     };
     std::fs::create_dir_all(out).map_err(io_err("creating run directory", out))?;
     let closed_loop = if closed_loop_on(cfg) {
@@ -371,17 +359,58 @@ fn optimizer(cfg: &TrainConfig) -> ModuleOptimizer {
     a.init()
 }
 
+/// Which saved model a run starts from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Start {
+    /// Every weight (`model.init`).
+    Init,
+    /// phi's weights in a fresh model (`model.init_phi`).
+    Phi,
+}
+
+/// The model a run starts from before its first step: `model.init`'s,
+/// fresh weights with `model.init_phi`'s phi, or fresh weights; with what
+/// it was started from (for the run record).
+fn starting_model(
+    cfg: &TrainConfig,
+    device: &Device,
+) -> Result<(RpfModel, Option<(Start, InitRef)>), TrainError> {
+    let from = |dir: &PathBuf, card: &ModelCard| InitRef {
+        dir: dir.clone(),
+        weights_blake3: card.weights_blake3,
+    };
+    if let Some(dir) = &cfg.model.init {
+        let (model, card) = load_init(cfg, dir, device)?;
+        return Ok((model, Some((Start::Init, from(dir, &card)))));
+    }
+    let fresh = RpfModel::new(&cfg.model_config(), device)?;
+    let Some(dir) = &cfg.model.init_phi else {
+        return Ok((fresh, None));
+    };
+    let card = RpfModel::read_card(dir).map_err(saved(dir))?;
+    let source = RpfModel::load(dir, device).map_err(saved(dir))?;
+    let model = fresh
+        .with_phi_from(&source)
+        .map_err(|e| invalid("model.init_phi", dir, e.to_string()))?;
+    Ok((model, Some((Start::Phi, from(dir, &card)))))
+}
+
+/// A saved model directory's error.
+fn saved(dir: &Path) -> impl Fn(rpf_model::ModelError) -> TrainError + '_ {
+    move |source| TrainError::SavedModel {
+        source,
+        path: dir.to_path_buf(),
+    }
+}
+
 /// The model of `model.init`, checked against the config's architecture.
 fn load_init(
     cfg: &TrainConfig,
     dir: &Path,
     device: &Device,
 ) -> Result<(RpfModel, ModelCard), TrainError> {
-    let saved = |source| TrainError::SavedModel {
-        source,
-        path: dir.to_path_buf(),
-    };
-    let card = RpfModel::read_card(dir).map_err(saved)?;
+    let saved = saved(dir);
+    let card = RpfModel::read_card(dir).map_err(&saved)?;
     let want = cfg.model_config();
     if card.config.clone().with_seed(want.seed) != want {
         return Err(invalid(
@@ -403,28 +432,10 @@ fn load_init(
     Ok((model, card))
 }
 
-/// The model of `model.init_phi`, whose phi must fit the config's.
-fn load_phi_source(
-    cfg: &TrainConfig,
-    dir: &Path,
-    device: &Device,
-) -> Result<(RpfModel, ModelCard), TrainError> {
-    let saved = |source| TrainError::SavedModel {
-        source,
-        path: dir.to_path_buf(),
-    };
-    let card = RpfModel::read_card(dir).map_err(saved)?;
-    let model = RpfModel::load(dir, device).map_err(saved)?;
-    // Refuse a phi of another shape before the run directory is made.
-    RpfModel::new(&cfg.model_config(), device)?
-        .with_phi_from(&model)
-        .map_err(|e| invalid("model.init_phi", dir, e.to_string()))?;
-    Ok((model, card))
-}
-
 /// The model, optimizer and state to start from: the checkpoint `found`
-/// (which must belong to the run), or else the initial model (`model.init`,
-/// whose weights must be those the run was started with) or fresh weights.
+/// (which must belong to the run), or else the starting model
+/// ([`starting_model`], whose saved weights must be those the run was
+/// started with).
 fn restore(
     cfg: &TrainConfig,
     found: Option<PathBuf>,
@@ -443,37 +454,19 @@ fn restore(
         }
         return Ok((l.model, l.optimizer, Some(l.state)));
     }
-    let model = match &cfg.model.init {
-        Some(dir) => {
-            let (m, card) = load_init(cfg, dir, device)?;
-            if record.init.as_ref().map(|i| i.weights_blake3) != Some(card.weights_blake3) {
-                return Err(invalid(
-                    "initial model",
-                    dir,
-                    "its weights changed since the run was started".into(),
-                ));
-            }
-            m
+    let (model, start) = starting_model(cfg, device)?;
+    if let Some((kind, found)) = start {
+        let (recorded, what) = match kind {
+            Start::Init => (&record.init, "initial model"),
+            Start::Phi => (&record.init_phi, "model.init_phi"),
+        };
+        if recorded.as_ref().map(|i| i.weights_blake3) != Some(found.weights_blake3) {
+            return Err(invalid(
+                what,
+                &found.dir,
+                "its weights changed since the run was started".into(),
+            ));
         }
-        None => {
-            let fresh = RpfModel::new(&cfg.model_config(), device)?;
-            match &cfg.model.init_phi {
-                Some(dir) => {
-                    let (source, card) = load_phi_source(cfg, dir, device)?;
-                    if record.init_phi.as_ref().map(|i| i.weights_blake3)
-                        != Some(card.weights_blake3)
-                    {
-                        return Err(invalid(
-                            "model.init_phi",
-                            dir,
-                            "its weights changed since the run was started".into(),
-                        ));
-                    }
-                    fresh.with_phi_from(&source)?
-                }
-                None => fresh,
-            }
-        }
-    };
+    }
     Ok((model, optimizer(cfg), None))
 }
