@@ -286,10 +286,18 @@ pub fn run(
         let mut overrides = vec![
             format!("data.manifest={}", quoted(&aggregate_path)),
             format!("steps={}", cfg.steps),
-            format!("model.init={}", quoted(&policy_dir)),
         ];
         overrides.extend(cfg.round_overrides.iter().cloned());
-        let train_cfg = read_train_config(cfg, &overrides)?;
+        let mut train_cfg = read_train_config(cfg, &overrides)?;
+        // The previous round's model holds every weight, phi included, so
+        // a round-0 config that took phi from elsewhere (`model.init_phi`)
+        // starts its later rounds from that model alone.
+        train_cfg.model.init = Some(policy_dir.clone());
+        train_cfg.model.init_phi = None;
+        train_cfg.check().map_err(|message| DaggerError::Config {
+            path: cfg.train.clone(),
+            message,
+        })?;
         let dir = round_dir(cfg, out, round);
         let trained = train_round(round, &train_cfg, &dir, stop, on_event)?;
         if trained.interrupted {

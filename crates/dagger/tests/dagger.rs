@@ -175,6 +175,45 @@ fn each_round_trains_on_the_aggregate_of_all_rounds_so_far() {
 }
 
 #[test]
+fn a_round_zero_with_phi_from_another_model_starts_later_rounds_from_its_own_model() {
+    let dir = tempfile::tempdir().unwrap();
+    let record = |run: &Path| -> RunRecord {
+        serde_json::from_slice(&std::fs::read(run.join("run.json")).unwrap()).unwrap()
+    };
+    // phi's source: round 0 of a plain run.
+    let mut source = config(&dir.path().join("source"));
+    source.beta = vec![0.0];
+    source.steps = 2;
+    let source_out = dir.path().join("source-dagger");
+    run(&source, &source_out, &never(), &mut |_| {}).unwrap();
+    let phi = round_dir(&source, &source_out, 0).join("model");
+
+    let mut cfg = config(&dir.path().join("phi"));
+    let text = std::fs::read_to_string(&cfg.train).unwrap();
+    let with_phi = text.replacen(
+        "[model]\n",
+        &format!("[model]\ninit_phi = {:?}\n", phi.display().to_string()),
+        1,
+    );
+    assert_ne!(with_phi, text);
+    std::fs::write(&cfg.train, with_phi).unwrap();
+    cfg.beta = vec![0.0];
+    cfg.steps = 2;
+    let out = dir.path().join("dagger");
+    let report = run(&cfg, &out, &never(), &mut |_| {}).unwrap();
+    assert_eq!(report.rounds.len(), 2);
+    let r0 = record(&round_dir(&cfg, &out, 0));
+    assert_eq!(r0.init_phi.map(|i| i.dir), Some(phi));
+    assert!(r0.init.is_none());
+    let r1 = record(&round_dir(&cfg, &out, 1));
+    assert_eq!(
+        r1.init.map(|i| i.dir),
+        Some(round_dir(&cfg, &out, 0).join("model"))
+    );
+    assert!(r1.init_phi.is_none());
+}
+
+#[test]
 fn an_interrupted_dagger_run_continued_equals_an_uninterrupted_one() {
     let dir = tempfile::tempdir().unwrap();
     let cfg = config(dir.path());
