@@ -86,6 +86,10 @@ enum EvalCommand {
         /// action).
         #[arg(long)]
         stop_threshold: Option<f32>,
+        /// Learned policies: stay only where the network gives stay at
+        /// least this probability, else take its most likely move.
+        #[arg(long)]
+        stop_confidence: Option<f32>,
         /// Learned policies: stay is a stop (once stayed, stay to the end).
         #[arg(long)]
         stop_latch: bool,
@@ -273,6 +277,7 @@ pub fn run(args: EvalArgs) -> Result<()> {
             policy,
             checkpoint,
             stop_threshold,
+            stop_confidence,
             stop_latch,
             out,
             scenes: root,
@@ -284,6 +289,7 @@ pub fn run(args: EvalArgs) -> Result<()> {
             let scenes = resolve::resolve_all(&m, &root, &manifest)?;
             let stop = StopRule {
                 threshold: stop_threshold,
+                confidence: stop_confidence,
                 latch: stop_latch,
             };
             let p = policies::load_with(policy, checkpoint.as_deref(), stop)?;

@@ -347,7 +347,7 @@ fn the_pointer_clamp_is_part_of_a_policy_key_only_when_set() {
 }
 
 #[test]
-fn a_stop_rule_stays_where_the_network_weighs_stay_and_a_latch_makes_the_stay_final() {
+fn stop_rules_stay_where_stay_is_weighed_latch_the_stay_and_refuse_unsure_stays() {
     use rpf_eval::policies::{self, PolicyName, StopRule};
     use rpf_model::burn::tensor::Device;
     use rpf_model::{ModelConfig, RpfModel};
@@ -374,7 +374,7 @@ fn a_stop_rule_stays_where_the_network_weighs_stay_and_a_latch_makes_the_stay_fi
     // A threshold below every probability: the robot stays throughout.
     let always = policy(StopRule {
         threshold: Some(1e-6),
-        latch: false,
+        ..StopRule::default()
     });
     assert_eq!(always.weights_hash(), greedy.weights_hash());
     assert_eq!(always.key()["stop_threshold"], serde_json::json!(1e-6_f32));
@@ -403,11 +403,12 @@ fn a_stop_rule_stays_where_the_network_weighs_stay_and_a_latch_makes_the_stay_fi
     for threshold in [0.24, 0.25, 0.26, 0.27, 0.28, 0.3] {
         let free = policy(StopRule {
             threshold: Some(threshold),
-            latch: false,
+            ..StopRule::default()
         });
         let latched = policy(StopRule {
             threshold: Some(threshold),
             latch: true,
+            ..StopRule::default()
         });
         assert_eq!(latched.key()["stop_latch"], serde_json::json!(true));
         let (_, ef) = replay(&m, &root, &free);
@@ -432,7 +433,7 @@ fn a_stop_rule_stays_where_the_network_weighs_stay_and_a_latch_makes_the_stay_fi
             .unwrap()
             .with_stop_rule(StopRule {
                 threshold: Some(bad),
-                latch: false,
+                ..StopRule::default()
             })
             .unwrap_err();
         assert!(e.to_string().contains("stop threshold"), "{e}");
@@ -441,11 +442,56 @@ fn a_stop_rule_stays_where_the_network_weighs_stay_and_a_latch_makes_the_stay_fi
         PolicyName::OpenLoop,
         None,
         StopRule {
-            threshold: None,
             latch: true,
+            ..StopRule::default()
         },
     )
     .err()
     .expect("open loop refuses a stop rule");
     assert!(e.to_string().contains("only to learned"), "{e}");
+
+    // A confidence no probability reaches: the robot never stays, and it
+    // leaves the greedy policy's path only where that one stays.
+    let sure = policy(StopRule {
+        confidence: Some(1.0),
+        ..StopRule::default()
+    });
+    assert_eq!(sure.key()["stop_confidence"], serde_json::json!(1.0_f32));
+    assert!(sure.key().get("stop_threshold").is_none());
+    let (rc, ec) = replay(&m, &root, &sure);
+    let mut diverged = 0;
+    for (g, c) in eg.iter().zip(&ec) {
+        assert!(c.actions.iter().all(|&a| a != 0), "{:?}", c.actions);
+        if let Some(k) = g.actions.iter().zip(&c.actions).position(|(a, b)| a != b) {
+            assert_eq!(g.actions[k], 0, "{:?} / {:?}", g.actions, c.actions);
+            diverged += 1;
+        } else {
+            assert!(g.actions.iter().all(|&a| a != 0), "{:?}", g.actions);
+        }
+    }
+    assert!(diverged > 0, "the greedy policy never stayed");
+    run::write_results(&results, &rc, &ec).unwrap();
+    let collected = rpf_eval::report::collect(&results).unwrap();
+    assert!(
+        collected[&m.name].keys().any(|n| n.ends_with("sure>=1.00")),
+        "{:?}",
+        collected[&m.name].keys()
+    );
+
+    // Confidences outside (0, 1], or above the threshold, are refused.
+    for (threshold, confidence, says) in [
+        (None, 0.0, "stop confidence"),
+        (None, 1.5, "stop confidence"),
+        (Some(0.3), 0.5, "above the stop threshold"),
+    ] {
+        let e = rpf_eval::RpfPolicy::from_model(RpfModel::new(&config, &Device::flex()).unwrap())
+            .unwrap()
+            .with_stop_rule(StopRule {
+                threshold,
+                confidence: Some(confidence),
+                latch: false,
+            })
+            .unwrap_err();
+        assert!(e.to_string().contains(says), "{e}");
+    }
 }

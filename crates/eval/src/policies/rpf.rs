@@ -39,6 +39,12 @@ pub struct StopRule {
     /// good only close to the goal, so a network rarely makes stay its most
     /// likely action even where it gives it much weight.
     pub threshold: Option<f32>,
+    /// Stay only where the probability of stay is at least this (in
+    /// (0, 1]); where stay is the most likely action but less sure, take
+    /// the most likely move instead. A stay is nearly always final (the view
+    /// does not change), so an unsure stay short of the goal is an episode
+    /// lost; this makes the policy walk on until it is sure.
+    pub confidence: Option<f32>,
     /// Stay is a stop: once the policy has stayed it stays to the end of
     /// the episode (the network is not stepped any more).
     pub latch: bool,
@@ -47,10 +53,14 @@ pub struct StopRule {
 impl StopRule {
     /// Check the threshold, naming the problem.
     pub fn validate(&self) -> Result<(), String> {
-        match self.threshold {
-            Some(t) if !(t > 0.0 && t <= 1.0) => {
-                Err(format!("stop threshold {t} is not in (0, 1]"))
-            }
+        let in_range = |p: f32| p > 0.0 && p <= 1.0;
+        match (self.threshold, self.confidence) {
+            (Some(t), _) if !in_range(t) => Err(format!("stop threshold {t} is not in (0, 1]")),
+            (_, Some(c)) if !in_range(c) => Err(format!("stop confidence {c} is not in (0, 1]")),
+            (Some(t), Some(c)) if c > t => Err(format!(
+                "stop confidence {c} is above the stop threshold {t}: stay would be both \
+                 required and refused between them"
+            )),
             _ => Ok(()),
         }
     }
@@ -58,11 +68,24 @@ impl StopRule {
     /// The action code at one step from the network's probabilities `p`
     /// (stay first) and its greedy action.
     fn choose(&self, p: &[f32], greedy: u8) -> u8 {
-        match self.threshold {
-            Some(t) if p[0] >= t => Action::Stay.code(),
+        let stay = Action::Stay.code();
+        match (self.threshold, self.confidence) {
+            (Some(t), _) if p[0] >= t => stay,
+            (_, Some(c)) if greedy == stay && p[0] < c => most_likely_move(p),
             _ => greedy,
         }
     }
+}
+
+/// The most likely action other than stay (the first of equals).
+fn most_likely_move(p: &[f32]) -> u8 {
+    let mut best = 1;
+    for (i, &q) in p.iter().enumerate().skip(2) {
+        if q > p[best] {
+            best = i;
+        }
+    }
+    u8::try_from(best).expect("four actions")
 }
 
 impl RpfPolicy {
@@ -136,6 +159,9 @@ impl RpfPolicy {
         }
         if let Some(t) = self.stop.threshold {
             key["stop_threshold"] = serde_json::json!(t);
+        }
+        if let Some(c) = self.stop.confidence {
+            key["stop_confidence"] = serde_json::json!(c);
         }
         if self.stop.latch {
             key["stop_latch"] = serde_json::Value::Bool(true);
@@ -221,5 +247,31 @@ impl Policy for RpfPolicy {
             controller,
             stopped: false,
         }))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_stop_rule_chooses_from_the_probabilities() {
+        let p = [0.4, 0.1, 0.35, 0.15];
+        let greedy = 0;
+        let rule = |threshold, confidence| StopRule {
+            threshold,
+            confidence,
+            latch: false,
+        };
+        assert_eq!(rule(None, None).choose(&p, greedy), 0);
+        // Unsure stays become the most likely move (right here).
+        assert_eq!(rule(None, Some(0.5)).choose(&p, greedy), 2);
+        assert_eq!(rule(None, Some(0.4)).choose(&p, greedy), 0);
+        // A threshold still forces a stay where stay is not the greedy action.
+        let q = [0.3, 0.1, 0.2, 0.4];
+        assert_eq!(rule(Some(0.3), Some(0.25)).choose(&q, 3), 0);
+        assert_eq!(rule(None, Some(0.5)).choose(&q, 3), 3);
+        assert_eq!(most_likely_move(&[0.9, 0.05, 0.05, 0.0]), 1);
+        assert_eq!(most_likely_move(&[0.1, 0.2, 0.3, 0.4]), 3);
     }
 }

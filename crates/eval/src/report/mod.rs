@@ -125,12 +125,17 @@ pub fn collect(dir: &Path) -> Result<BTreeMap<String, BTreeMap<String, EvalResul
                 .and_then(|v| v.as_f64())
                 .map(|t| format!(" stay>={t:.2}"))
                 .unwrap_or_default();
+            let confidence = key
+                .get("stop_confidence")
+                .and_then(|v| v.as_f64())
+                .map(|c| format!(" sure>={c:.2}"))
+                .unwrap_or_default();
             let latch = if key.get("stop_latch").is_some() {
                 " latched"
             } else {
                 ""
             };
-            name = format!("{name}@{tag}{threshold}{latch}");
+            name = format!("{name}@{tag}{threshold}{confidence}{latch}");
         }
         out.entry(r.manifest.clone())
             .or_default()
