@@ -10,7 +10,7 @@ TRAIN_HOUSES ?= 8
 VAL_HOUSES ?= 2
 TEST_HOUSES ?= 10
 
-.PHONY: all build scenes datagen train train-variants train-long data-houses32 train-houses32 train-pointer train-dagger train-dagger2 dagger dagger-feedback dagger-localize train-feedback-long train-frozen dagger-frozen train-frozen-fresh python test-python eval eval-baselines eval-rpf report trajectories \
+.PHONY: all build scenes datagen train train-variants train-long data-houses32 train-houses32 train-pointer train-dagger train-dagger2 dagger dagger-feedback dagger-localize train-feedback-long train-frozen dagger-frozen train-frozen-fresh dagger-wide python test-python eval eval-baselines eval-rpf report trajectories \
 	paper paper-data paper-train test lint fmt bench clean-data
 
 all: scenes datagen train eval report trajectories
@@ -115,6 +115,17 @@ dagger-frozen: train-frozen
 train-frozen-fresh: train-feedback-long
 	$(RPF) train --config configs/train/frozen-fresh-rpf.toml --out runs/frozen-fresh-rpf --resume
 	$(RPF) train --config configs/train/frozen-fresh-nvm.toml --out runs/frozen-fresh-nvm --resume
+
+# A wider controller (GRU 256) and its twin without visual memory, trained
+# the same way and as long on the long run's frozen phi: 15,000 steps on
+# the data of every frozen-phi round (round 0 of each DAgger run), then
+# DAgger rounds of their own on the same new references (three homing
+# episodes in four), then 6,000 more steps on all their data.
+dagger-wide: dagger-frozen
+	$(RPF) dagger --config configs/dagger/houses32-wide-rpf.toml --out runs/wide-rpf-dagger
+	$(RPF) train --config configs/train/wide-long-rpf.toml --out runs/wide-long-rpf --resume
+	$(RPF) dagger --config configs/dagger/houses32-wide-nvm.toml --out runs/wide-nvm-dagger
+	$(RPF) train --config configs/train/wide-long-nvm.toml --out runs/wide-long-nvm --resume
 
 dagger-localize: scenes
 	$(RPF) datagen --config configs/datagen/houses32-stay.toml
