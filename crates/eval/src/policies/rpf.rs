@@ -51,7 +51,7 @@ pub struct StopRule {
 }
 
 impl StopRule {
-    /// Check the threshold, naming the problem.
+    /// Check the threshold and the confidence, naming the problem.
     pub fn validate(&self) -> Result<(), String> {
         let in_range = |p: f32| p > 0.0 && p <= 1.0;
         match (self.threshold, self.confidence) {
