@@ -430,6 +430,33 @@ fn base_value(axis: Axis) -> Option<f64> {
     }
 }
 
+/// The colour of each result's line in the sweeps and its rank within its
+/// policy. Where a policy has several results (checkpoints), the one with
+/// the highest mean success (`scores`) keeps the policy's colour and the
+/// others get lighter shades of it in order, so that the best stands out.
+fn sweep_colors(scores: &BTreeMap<String, f64>) -> BTreeMap<String, (Color, usize)> {
+    let mut groups: BTreeMap<&str, Vec<(&String, f64)>> = BTreeMap::new();
+    for (n, s) in scores {
+        let policy = n.split('@').next().unwrap_or(n);
+        groups.entry(policy).or_default().push((n, *s));
+    }
+    let mut out = BTreeMap::new();
+    for (policy, mut members) in groups {
+        members.sort_by(|a, b| b.1.total_cmp(&a.1).then_with(|| a.0.cmp(b.0)));
+        let base = policy_style(policy).1;
+        let last = members.len().saturating_sub(1).max(1) as f64;
+        for (rank, (n, _)) in members.into_iter().enumerate() {
+            out.insert(n.clone(), (lighter(base, 0.7 * rank as f64 / last), rank));
+        }
+    }
+    out
+}
+
+/// `c` mixed with white: `t` = 0 is `c`, 1 is white.
+fn lighter(c: Color, t: f64) -> Color {
+    c.map(|v| (f64::from(v) + (255.0 - f64::from(v)) * t).round() as u8)
+}
+
 /// The sweep figure (rows: success, SPL, median normalised distance;
 /// columns: the sweep suites that have results).
 pub fn sweep_figure(
@@ -452,7 +479,24 @@ pub fn sweep_figure(
     if cols.is_empty() {
         return None;
     }
-    let mut legend: Vec<(String, Color, u32)> = Vec::new();
+    // Mean success over every sweep setting, to tell a policy's results
+    // apart by shade.
+    let mut sums: BTreeMap<String, (f64, u32)> = BTreeMap::new();
+    for (suite, _) in &cols {
+        for (n, r) in &all[*suite] {
+            let e = sums.entry(n.clone()).or_default();
+            for a in r.settings.iter().filter_map(|s| s.aggregate.as_ref()) {
+                e.0 += a.success.value;
+                e.1 += 1;
+            }
+        }
+    }
+    let scores = sums
+        .into_iter()
+        .map(|(n, (sum, k))| (n, if k > 0 { sum / f64::from(k) } else { 0.0 }))
+        .collect();
+    let shades = sweep_colors(&scores);
+    let mut legend: Vec<(String, Color, (u32, usize))> = Vec::new();
     let mut rows = Vec::new();
     for (mi, (mname, get, yr)) in metrics.iter().enumerate() {
         let mut row = Vec::new();
@@ -463,7 +507,8 @@ pub fn sweep_figure(
             let mut axis = Axis::Base;
             for n in order(policies) {
                 let r = &policies[n];
-                let (_, color, ord) = policy_style(n.split('@').next().unwrap_or(n));
+                let ord = policy_style(n.split('@').next().unwrap_or(n)).2;
+                let (color, rank) = shades[n];
                 let disp = policy_label(n);
                 let mut pts = Vec::new();
                 for s in &r.settings {
@@ -479,14 +524,20 @@ pub fn sweep_figure(
                     }
                 }
                 if mi == 0 && !legend.iter().any(|l| l.0 == disp) && !pts.is_empty() {
-                    legend.push((disp.clone(), color, ord));
+                    legend.push((disp.clone(), color, (ord, rank)));
                 }
-                series.push(Series {
-                    name: disp,
-                    color,
-                    points: pts,
-                });
+                series.push((
+                    rank,
+                    Series {
+                        name: disp,
+                        color,
+                        points: pts,
+                    },
+                ));
             }
+            // A policy's best result is drawn last, over its lighter shades.
+            series.sort_by_key(|s| std::cmp::Reverse(s.0));
+            let series = series.into_iter().map(|s| s.1).collect();
             xticks.sort_by(|a, b| a.0.total_cmp(&b.0));
             row.push(Panel {
                 title: (*title).to_string(),
@@ -506,7 +557,36 @@ pub fn sweep_figure(
 
 #[cfg(test)]
 mod tests {
-    use super::policy_label;
+    use std::collections::BTreeMap;
+
+    use super::{lighter, policy_label, policy_style, sweep_colors};
+
+    #[test]
+    fn several_results_of_one_policy_get_shades_with_the_best_in_its_colour() {
+        let scores: BTreeMap<String, f64> = [
+            ("rpf@aaaaaaaa", 0.5),
+            ("rpf@bbbbbbbb", 0.8),
+            ("rpf@cccccccc", 0.2),
+            ("servoing", 0.4),
+        ]
+        .into_iter()
+        .map(|(n, s)| (n.to_string(), s))
+        .collect();
+        let c = sweep_colors(&scores);
+        let red = policy_style("rpf").1;
+        assert_eq!(c["rpf@bbbbbbbb"], (red, 0));
+        assert_eq!(c["rpf@aaaaaaaa"].1, 1);
+        assert_eq!(c["rpf@cccccccc"], (lighter(red, 0.7), 2));
+        assert_eq!(c["servoing"], (policy_style("servoing").1, 0));
+        // Lighter means closer to white in every channel, and all differ.
+        let (a, b) = (c["rpf@aaaaaaaa"].0, c["rpf@cccccccc"].0);
+        assert!(
+            (0..3).all(|i| red[i] <= a[i] && a[i] <= b[i]),
+            "{red:?} {a:?} {b:?}"
+        );
+        assert!(red != a && a != b);
+        assert_eq!(lighter([0, 100, 255], 1.0), [255, 255, 255]);
+    }
 
     #[test]
     fn labels_name_the_policy_and_tell_checkpoints_apart() {
