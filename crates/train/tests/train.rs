@@ -68,6 +68,15 @@ fn datasets() -> PathBuf {
     fixture().root.join("datasets")
 }
 
+/// A two-step run into `dir`: a saved model for other runs to start from.
+fn two_step_run(dir: &Path) {
+    let cfg = config(
+        &datasets(),
+        &["steps=2", "val.every=0", "checkpoint.every=0"],
+    );
+    run(&cfg, dir, Mode::Fresh).unwrap();
+}
+
 fn run(cfg: &TrainConfig, out: &Path, mode: Mode) -> Result<rpf_train::TrainReport, TrainError> {
     train(cfg, out, mode, &AtomicBool::new(false), &mut |_| {})
 }
@@ -462,11 +471,7 @@ fn a_frozen_phi_run_trains_all_but_phi_on_cached_features_and_reuses_them() {
     use rpf_train::run::Event as E;
     let t = tempfile::tempdir().unwrap();
     let init = t.path().join("init");
-    let base = config(
-        &datasets(),
-        &["steps=2", "val.every=0", "checkpoint.every=0"],
-    );
-    run(&base, &init, Mode::Fresh).unwrap();
+    two_step_run(&init);
     let cache = t.path().join("features");
     let frozen = |steps: &str| {
         config(
@@ -576,11 +581,7 @@ fn a_frozen_phi_run_trains_all_but_phi_on_cached_features_and_reuses_them() {
 fn init_phi_starts_another_variant_from_a_models_phi_and_trains_it_frozen() {
     let t = tempfile::tempdir().unwrap();
     let source = t.path().join("source");
-    let base = config(
-        &datasets(),
-        &["steps=2", "val.every=0", "checkpoint.every=0"],
-    );
-    run(&base, &source, Mode::Fresh).unwrap();
+    two_step_run(&source);
     let device = rpf_model::burn::tensor::Device::flex();
     let phi = RpfModel::load(&source.join("model"), &device)
         .unwrap()
