@@ -7,6 +7,7 @@ mod datagen_cmd;
 mod episode_cmd;
 mod eval_cmd;
 mod progress;
+mod recipe_cmd;
 mod scenes_cmd;
 mod train_cmd;
 
@@ -36,6 +37,8 @@ enum Command {
     Train(train_cmd::TrainArgs),
     /// DAgger: roll out the model being trained, label, aggregate, retrain; resumable.
     Dagger(dagger_cmd::DaggerArgs),
+    /// The training recipe: every phase from expert data to the chosen policy; resumable.
+    Recipe(recipe_cmd::RecipeArgs),
     /// Evaluation: frozen manifests, policies, results and reports.
     Eval(eval_cmd::EvalArgs),
     /// Benchmarks that print throughput figures.
@@ -43,7 +46,7 @@ enum Command {
 }
 
 /// Exit status: 0 on success, 1 on an error; `rpf train` stopped by a
-/// signal (and `rpf dagger`) exits with 128 + its number (130 for SIGINT,
+/// signal (and `rpf dagger`, `rpf recipe`) exits with 128 + its number (130 for SIGINT,
 /// 143 for SIGTERM).
 fn main() -> Result<ExitCode> {
     tracing_subscriber::fmt()
@@ -66,6 +69,7 @@ fn main() -> Result<ExitCode> {
         Command::Datagen(a) => done(datagen_cmd::run(a)),
         Command::Train(a) => train_cmd::run(a),
         Command::Dagger(a) => dagger_cmd::run(a),
+        Command::Recipe(a) => recipe_cmd::run(a),
         Command::Eval(a) => done(eval_cmd::run(a)),
         Command::Bench(a) => done(bench_cmd::run(a)),
     }

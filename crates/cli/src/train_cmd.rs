@@ -267,6 +267,6 @@ pub fn run(args: TrainArgs) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-fn parse_variant(s: &str) -> Result<rpf_model::Variant, String> {
+pub(crate) fn parse_variant(s: &str) -> Result<rpf_model::Variant, String> {
     s.parse().map_err(|e: rpf_model::ModelError| e.to_string())
 }

@@ -46,6 +46,15 @@ pub enum DaggerError {
         /// Its run directory.
         run: PathBuf,
     },
+    /// A model could not be loaded or validated on the selection suites.
+    #[error("validating {}", model.display())]
+    Select {
+        /// The model directory.
+        model: PathBuf,
+        /// Why.
+        #[source]
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
     /// A dataset manifest could not be read, combined or written.
     #[error(transparent)]
     Shards(#[from] rpf_shards::ShardError),

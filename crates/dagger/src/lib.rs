@@ -1,4 +1,5 @@
-//! DAgger (Ross et al., 2011) for rpf as one resumable stage.
+//! DAgger (Ross et al., 2011) for rpf as one resumable stage, and the
+//! training recipe built on it ([`recipe`]).
 //!
 //! Round 0 trains a train config on its own (expert) data. Each later
 //! round `k`:
@@ -21,6 +22,7 @@
 
 mod config;
 mod error;
+pub mod recipe;
 mod run;
 
 pub use config::DaggerConfig;

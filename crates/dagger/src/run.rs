@@ -108,7 +108,7 @@ pub fn round_dir(cfg: &DaggerConfig, out: &Path, round: u32) -> PathBuf {
     }
 }
 
-fn mode(dir: &Path) -> Mode {
+pub(crate) fn mode(dir: &Path) -> Mode {
     if dir.join(RUN_FILE).is_file() {
         Mode::Resume
     } else {
@@ -116,11 +116,11 @@ fn mode(dir: &Path) -> Mode {
     }
 }
 
-fn quoted(path: &Path) -> String {
+pub(crate) fn quoted(path: &Path) -> String {
     serde_json::to_string(&path.display().to_string()).expect("a string serialises")
 }
 
-fn train_round(
+pub(crate) fn train_round(
     round: u32,
     cfg: &TrainConfig,
     dir: &Path,
@@ -149,6 +149,79 @@ fn write_report(out: &Path, report: &DaggerReport) -> Result<(), DaggerError> {
     json.push(b'\n');
     rpf_core::fsio::atomic_write(&out.join(DAGGER_FILE), &json)?;
     Ok(())
+}
+
+/// What one round's roll-outs made.
+pub(crate) struct Rollouts {
+    /// Their dataset manifest's path.
+    pub data: PathBuf,
+    /// The manifest.
+    pub manifest: DatasetManifest,
+    /// What the roll-outs did.
+    pub stats: DatasetStats,
+    /// Shards made now (the rest existed).
+    pub built: usize,
+}
+
+/// Roll out the model in `policy_dir` mixed with the expert (`beta`) on
+/// the episodes of `rollouts` (its name and seed already the round's),
+/// labelling every visited pose: shards under `opts.datasets`, the
+/// manifest under `opts.manifests`. Shards that exist and verify are kept.
+/// Without a model the expert drives (with the config's random actions).
+pub(crate) fn roll_out(
+    round: u32,
+    rollouts: &DatagenConfig,
+    policy_dir: Option<&Path>,
+    beta: f64,
+    opts: &RunOptions,
+    on_event: &mut dyn FnMut(DaggerEvent<'_>),
+) -> Result<Rollouts, DaggerError> {
+    let rollout_err = |source: Box<dyn std::error::Error + Send + Sync>| DaggerError::Rollouts {
+        round,
+        policy: policy_dir.map_or_else(|| PathBuf::from("expert"), Path::to_path_buf),
+        source,
+    };
+    let policy = match policy_dir {
+        Some(dir) => Some(RpfPolicy::load(dir).map_err(|e| rollout_err(Box::new(e)))?),
+        None => None,
+    };
+    let learned = policy.as_ref().map(|p| p as &dyn rpf_sim::policy::Policy);
+    let behaviour = Behaviour::mixed(learned, beta, rollouts.behaviour.random_action_rate);
+    on_event(DaggerEvent::Rollouts {
+        round,
+        dataset: &rollouts.name,
+        episodes: u64::from(rollouts.shard_count()) * u64::from(rollouts.episodes_per_shard),
+    });
+    // Roll-outs of the round run on their own thread pool only through
+    // the datagen's rayon loop; progress is forwarded as counts.
+    let (tx, rx) = std::sync::mpsc::channel::<u64>();
+    let made = std::thread::scope(|s| {
+        let worker = s.spawn(|| {
+            let tx = std::sync::Mutex::new(tx);
+            datagen::run(rollouts, &behaviour, opts, &|n| {
+                // A closed receiver only means nobody listens any more.
+                let _ = tx.lock().map(|t| t.send(n));
+            })
+        });
+        for n in rx {
+            on_event(DaggerEvent::RolloutProgress(n));
+        }
+        worker.join()
+    });
+    let made = match made {
+        Ok(result) => result.map_err(|e| rollout_err(Box::new(e)))?,
+        Err(panic) => std::panic::resume_unwind(panic),
+    };
+    on_event(DaggerEvent::RolloutsDone(&made));
+    let data = opts.manifest_path(rollouts);
+    let manifest = DatasetManifest::read(&data)?;
+    let stats = dataset_stats(&manifest, &opts.datasets).map_err(|e| rollout_err(Box::new(e)))?;
+    Ok(Rollouts {
+        data,
+        manifest,
+        stats,
+        built: made.built.len(),
+    })
 }
 
 /// Run (or continue) the DAgger rounds of `cfg` into `out`: round `k`
@@ -228,14 +301,6 @@ pub fn run(
                 run: previous,
             });
         }
-        let rollout_err =
-            |source: Box<dyn std::error::Error + Send + Sync>| DaggerError::Rollouts {
-                round,
-                policy: policy_dir.clone(),
-                source,
-            };
-        let policy = RpfPolicy::load(&policy_dir).map_err(|e| rollout_err(Box::new(e)))?;
-
         let mut rollouts = template.clone();
         rollouts.name = format!("{}-r{round}", template.name);
         rollouts.seed = template.seed + u64::from(round);
@@ -245,38 +310,9 @@ pub fn run(
             shards: None,
             prune: false,
         };
-        let behaviour =
-            Behaviour::mixed(Some(&policy), beta, rollouts.behaviour.random_action_rate);
-        on_event(DaggerEvent::Rollouts {
-            round,
-            dataset: &rollouts.name,
-            episodes: u64::from(rollouts.shard_count()) * u64::from(rollouts.episodes_per_shard),
-        });
-        // Roll-outs of the round run on their own thread pool only through
-        // the datagen's rayon loop; progress is forwarded as counts.
-        let (tx, rx) = std::sync::mpsc::channel::<u64>();
-        let made = std::thread::scope(|s| {
-            let worker = s.spawn(|| {
-                let tx = std::sync::Mutex::new(tx);
-                datagen::run(&rollouts, &behaviour, &opts, &|n| {
-                    // A closed receiver only means nobody listens any more.
-                    let _ = tx.lock().map(|t| t.send(n));
-                })
-            });
-            for n in rx {
-                on_event(DaggerEvent::RolloutProgress(n));
-            }
-            worker.join()
-        });
-        let made = match made {
-            Ok(result) => result.map_err(|e| rollout_err(Box::new(e)))?,
-            Err(panic) => std::panic::resume_unwind(panic),
-        };
-        on_event(DaggerEvent::RolloutsDone(&made));
-        let data = opts.manifest_path(&rollouts);
-        let new = DatasetManifest::read(&data)?;
+        let made = roll_out(round, &rollouts, Some(&policy_dir), beta, &opts, on_event)?;
+        let (data, new, stats) = (made.data, made.manifest, made.stats);
         let episodes = new.rows();
-        let stats = dataset_stats(&new, &opts.datasets).map_err(|e| rollout_err(Box::new(e)))?;
         parts.push(new);
 
         let aggregate = DatasetManifest::aggregate(&format!("{}-all", rollouts.name), &parts)?;

@@ -1,0 +1,1064 @@
+//! Running a recipe's phases.
+
+use std::cell::Cell;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use rpf_core::ContentHash;
+use rpf_datagen::config::DatagenConfig;
+use rpf_datagen::run::RunOptions;
+use rpf_datagen::stats::DatasetStats;
+use rpf_eval::{EvalManifest, RpfPolicy};
+use rpf_model::burn::tensor::Device;
+use rpf_model::{RpfModel, Variant};
+use rpf_scenes::Scene;
+use rpf_shards::DatasetManifest;
+use rpf_sim::episode::Task;
+use rpf_sim::metrics::BootstrapConfig;
+use rpf_train::checkpoint::Best;
+use rpf_train::data::DatasetSource;
+use rpf_train::features::{ShardFeatures, load_features};
+use rpf_train::run::Event;
+use rpf_train::{Stop, TrainConfig};
+use serde::{Deserialize, Serialize};
+
+use super::config::{Choose, PhaseConfig, PhaseKind, RecipeConfig};
+use crate::error::DaggerError;
+use crate::run::{DaggerEvent, Rollouts, quoted, roll_out, train_round};
+
+/// The record of a recipe run, `OUT/recipe.json`.
+pub const RECIPE_FILE: &str = "recipe.json";
+/// The recipe's final model, `OUT/model` (a copy of the last phase's choice).
+pub const MODEL_DIR: &str = "model";
+/// Format of `recipe.json`.
+pub const RECIPE_FORMAT: u32 = 1;
+
+/// Throughputs on two cores that the time estimates start from (episodes
+/// per second), corrected by what the run has measured so far.
+mod rate {
+    /// A training step of the whole network.
+    pub const FULL: f64 = 10.0;
+    /// A training step with phi frozen on cached features.
+    pub const FROZEN: f64 = 200.0;
+    /// Roll-outs driven by a model.
+    pub const ROLLOUTS: f64 = 17.0;
+    /// phi over an episode's images into the cache.
+    pub const CACHE: f64 = 36.0;
+    /// A closed-loop validation episode.
+    pub const SELECT: f64 = 25.0;
+}
+
+/// A model a phase could keep, and how it did on the selection suites.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Candidate {
+    /// Its model directory.
+    pub model: PathBuf,
+    /// blake3 of its weights.
+    pub weights_blake3: ContentHash,
+    /// Closed-loop success over the following episodes of the suites.
+    pub follow: Option<f64>,
+    /// Closed-loop success over the homing episodes of the suites.
+    pub home: Option<f64>,
+    /// The mean of the two (of the one there is): what is chosen by.
+    pub score: f64,
+}
+
+/// One training run of a phase (one per round for DAgger phases).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RunPart {
+    /// The DAgger round within the phase (1-based), if it is one.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub round: Option<u32>,
+    /// The expert's share of the round's roll-outs.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub beta: Option<f64>,
+    /// The round's new data and what its roll-outs did.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub rollouts: Option<RolloutRecord>,
+    /// The run directory.
+    pub run: PathBuf,
+    /// Steps trained.
+    pub steps: u64,
+    /// Episodes of the data it trained on.
+    pub trained_on_episodes: u64,
+    /// The in-run validation its `model/` holds.
+    pub best: Option<Best>,
+}
+
+/// The roll-outs of one round.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RolloutRecord {
+    /// Their dataset manifest.
+    pub data: PathBuf,
+    /// Their episodes.
+    pub episodes: u64,
+    /// What they did.
+    pub stats: DatasetStats,
+}
+
+/// The feature cache a phase filled.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CacheRecord {
+    /// blake3 of phi's weights (the cache directory's name).
+    pub phi: ContentHash,
+    /// Shards of the data.
+    pub shards: usize,
+    /// Shards whose features the session that finished the phase computed
+    /// (the rest were in the cache already: this depends on what earlier
+    /// sessions and other runs left there).
+    pub computed: usize,
+}
+
+/// What one phase did.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PhaseRecord {
+    /// 1-based.
+    pub index: usize,
+    /// Its name.
+    pub name: String,
+    /// Its kind.
+    pub kind: PhaseKind,
+    /// Wall time, seconds (over every session it ran in).
+    pub wall_s: f64,
+    /// Episodes it added to the data.
+    pub new_episodes: u64,
+    /// Episodes of the data after it.
+    pub data_episodes: u64,
+    /// Its training runs.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub runs: Vec<RunPart>,
+    /// The feature cache it filled.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cache: Option<CacheRecord>,
+    /// The models it chose from, on the selection suites.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub candidates: Vec<Candidate>,
+    /// The model after it (the next phase starts from it).
+    pub chosen: Option<Candidate>,
+}
+
+/// The data the recipe made before its phases.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct DataRecord {
+    /// The expert data's manifest.
+    pub expert: PathBuf,
+    /// Its episodes.
+    pub episodes: u64,
+    /// The validation-loss data's manifest.
+    pub val: Option<PathBuf>,
+    /// Wall time, seconds.
+    pub wall_s: f64,
+}
+
+/// Time spent in a phase that has not finished.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Partial {
+    /// The phase (1-based; 0: the data).
+    pub phase: usize,
+    /// Seconds spent in it so far.
+    pub wall_s: f64,
+}
+
+/// What a recipe run did, `OUT/recipe.json`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RecipeReport {
+    /// Always [`RECIPE_FORMAT`].
+    pub format: u32,
+    /// The recipe config.
+    pub config: PathBuf,
+    /// blake3 of the resolved recipe and variant: a run directory holds
+    /// one recipe.
+    pub config_hash: ContentHash,
+    /// The network variant.
+    pub variant: Variant,
+    /// The saved model whose phi the first phase started from.
+    pub start_phi: Option<Candidate>,
+    /// The data made first (None until it is).
+    pub data: Option<DataRecord>,
+    /// The finished phases.
+    pub phases: Vec<PhaseRecord>,
+    /// The unfinished phase's time so far.
+    pub partial: Option<Partial>,
+    /// Wall time of the data and every finished phase, seconds.
+    pub wall_s: f64,
+    /// The recipe's model (`OUT/model`), once every phase is done.
+    pub model: Option<Candidate>,
+    /// Stopped by the stop request; run again to continue.
+    pub interrupted: bool,
+    /// The signal that stopped it, if one did.
+    pub signal: Option<i32>,
+}
+
+/// What a recipe run reports while it works.
+#[derive(Debug)]
+pub enum RecipeEvent<'a> {
+    /// The expert or validation data is being made or checked.
+    Data {
+        /// Its dataset name.
+        dataset: &'a str,
+    },
+    /// A phase starts.
+    Phase {
+        /// 1-based.
+        index: usize,
+        /// Phases of the recipe.
+        total: usize,
+        /// The phase.
+        phase: &'a PhaseConfig,
+        /// Estimated seconds left for the whole recipe, this phase included.
+        left_s: f64,
+    },
+    /// A training run starts in this directory.
+    Run(&'a Path),
+    /// A roll-out or training event (DAgger rounds, training runs).
+    Dagger(DaggerEvent<'a>),
+    /// The feature file of one shard was read or computed.
+    Features(ShardFeatures),
+    /// A candidate model is being validated.
+    Select {
+        /// Its model directory.
+        model: &'a Path,
+        /// Episodes of the selection suites.
+        episodes: usize,
+    },
+    /// One validation episode finished.
+    SelectProgress,
+    /// A candidate was validated.
+    Selected(&'a Candidate),
+    /// A phase finished.
+    PhaseDone {
+        /// Its record.
+        record: &'a PhaseRecord,
+        /// Estimated seconds left for the rest of the recipe.
+        left_s: f64,
+    },
+}
+
+/// How a recipe runs.
+#[derive(Clone, Debug, Default)]
+pub struct RecipeOptions {
+    /// Train this network variant (e.g. the twin without visual memory)
+    /// instead of the train config's.
+    pub variant: Option<Variant>,
+}
+
+/// A validation suite, read and with its scenes.
+struct Suite {
+    manifest: EvalManifest,
+    scenes: BTreeMap<String, Scene>,
+}
+
+/// What the phases work on.
+struct State {
+    /// The data so far, in the order it was made.
+    parts: Vec<DatasetManifest>,
+    /// The manifest of all of it.
+    data: PathBuf,
+    /// The current model (None before the first phase without start_phi).
+    model: Option<Candidate>,
+    /// `model.*` overrides in force.
+    model_overrides: Vec<String>,
+    /// DAgger rounds so far over the whole recipe.
+    rounds: u32,
+}
+
+fn err_config(path: &Path, e: impl std::fmt::Display) -> DaggerError {
+    DaggerError::Config {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    }
+}
+
+fn read_datagen(path: &Path) -> Result<DatagenConfig, DaggerError> {
+    DatagenConfig::read(path).map_err(|e| err_config(path, e))
+}
+
+fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), DaggerError> {
+    let mut json = serde_json::to_vec_pretty(value).expect("a record serialises");
+    json.push(b'\n');
+    rpf_core::fsio::atomic_write(path, &json)?;
+    Ok(())
+}
+
+/// A recipe run in `out`: its config and what each part takes.
+struct Recipe<'a> {
+    cfg: &'a RecipeConfig,
+    out: &'a Path,
+    variant: Variant,
+    base: TrainConfig,
+    rollouts: Option<DatagenConfig>,
+    suites: Vec<Suite>,
+    val_manifest: Option<PathBuf>,
+    /// Whether this process has done any work yet (a training step, a
+    /// shard, a feature file, a validation) rather than only finding what
+    /// an earlier one made.
+    worked: Cell<bool>,
+}
+
+impl Recipe<'_> {
+    /// Whether to stop now: on a stop request, once this process has done
+    /// some work (so that a run stopped at every chance still progresses:
+    /// finding finished work again never counts as a step).
+    fn stop_now(&self, stop: &dyn Stop) -> bool {
+        self.worked.get() && stop.requested()
+    }
+
+    /// Forward a roll-out or training event, noting a training step as work.
+    fn forward(&self, e: DaggerEvent<'_>, on_event: &mut dyn FnMut(RecipeEvent<'_>)) {
+        if matches!(e, DaggerEvent::Train(Event::Step(_))) {
+            self.worked.set(true);
+        }
+        on_event(RecipeEvent::Dagger(e));
+    }
+
+    fn manifests(&self) -> PathBuf {
+        self.out.join("manifests")
+    }
+
+    fn datagen_opts(&self) -> RunOptions {
+        RunOptions {
+            datasets: self.base.data.datasets.clone(),
+            manifests: self.manifests(),
+            shards: None,
+            prune: false,
+        }
+    }
+
+    fn run_dir(&self, index: usize, phase: &PhaseConfig, round: Option<u32>) -> PathBuf {
+        let dir = self.out.join(format!("{index}-{}", phase.name));
+        match round {
+            Some(r) => dir.join(format!("round-{r}")),
+            None => dir,
+        }
+    }
+
+    /// The train config of a run of phase `index` (1-based) on `data`.
+    fn train_config(
+        &self,
+        index: usize,
+        phase: &PhaseConfig,
+        round: u32,
+        data: &Path,
+        model_overrides: &[String],
+        start: &Start,
+    ) -> Result<TrainConfig, DaggerError> {
+        let mut o: Vec<String> = model_overrides.to_vec();
+        o.extend(phase.model.iter().cloned());
+        o.extend(phase.set.iter().cloned());
+        o.push(format!(
+            "model.variant={}",
+            quoted(Path::new(self.variant.name()))
+        ));
+        o.push(format!("data.manifest={}", quoted(data)));
+        o.push(format!("steps={}", phase.steps.max(1)));
+        let seed = self.base.seed + 1000 * index as u64 + u64::from(round);
+        o.push(format!("seed={seed}"));
+        if let Some(v) = &self.val_manifest {
+            o.push(format!("val.manifest={}", quoted(v)));
+        }
+        let frozen = phase.kind.frozen();
+        if frozen {
+            o.push(format!("features.cache={}", quoted(&self.cfg.features)));
+        }
+        match start {
+            Start::Fresh => {}
+            Start::Init(m) => o.push(format!("model.init={}", quoted(m))),
+            Start::Phi(m) => o.push(format!("model.init_phi={}", quoted(m))),
+        }
+        self.cfg.read_train(&o)
+    }
+
+    /// Validate a model on the selection suites (results under `OUT/val`,
+    /// reused when they exist).
+    fn select(
+        &self,
+        model: &Path,
+        on_event: &mut dyn FnMut(RecipeEvent<'_>),
+    ) -> Result<Candidate, DaggerError> {
+        let eval_err = |e: rpf_eval::EvalError| DaggerError::Select {
+            model: model.to_path_buf(),
+            source: Box::new(e),
+        };
+        let policy = RpfPolicy::load(model).map_err(eval_err)?;
+        let bootstrap = BootstrapConfig {
+            resamples: 1000,
+            seed: 0,
+        };
+        let val = self.out.join("val");
+        let episodes = self
+            .suites
+            .iter()
+            .map(|s| rpf_eval::run::supported(&s.manifest, &policy))
+            .sum();
+        on_event(RecipeEvent::Select { model, episodes });
+        let mut tally = [(0.0, 0usize); 2];
+        for s in &self.suites {
+            let m = &s.manifest;
+            let results = match rpf_eval::run::existing_results(&val, m, &policy, &bootstrap)
+                .map_err(eval_err)?
+            {
+                Some(json) => rpf_eval::run::read_results(&json).map_err(eval_err)?,
+                None => {
+                    let (tx, rx) = std::sync::mpsc::channel::<()>();
+                    let done = std::thread::scope(|scope| {
+                        let worker = scope.spawn(|| {
+                            let tx = std::sync::Mutex::new(tx);
+                            rpf_eval::run::evaluate(m, &s.scenes, &policy, &bootstrap, &|| {
+                                // A closed receiver only means nobody listens.
+                                let _ = tx.lock().map(|t| t.send(()));
+                            })
+                        });
+                        for () in rx {
+                            on_event(RecipeEvent::SelectProgress);
+                        }
+                        worker.join()
+                    });
+                    let (results, eps) = match done {
+                        Ok(r) => r.map_err(eval_err)?,
+                        Err(panic) => std::panic::resume_unwind(panic),
+                    };
+                    rpf_eval::run::write_results(&val, &results, &eps).map_err(eval_err)?;
+                    results
+                }
+            };
+            for setting in &results.settings {
+                let Some(a) = &setting.aggregate else {
+                    continue;
+                };
+                let t = match setting.setting.task {
+                    Task::Follow => 0,
+                    Task::Home => 1,
+                };
+                tally[t].0 += a.success.value * a.episodes as f64;
+                tally[t].1 += a.episodes;
+            }
+        }
+        let rate = |(s, n): (f64, usize)| (n > 0).then(|| s / n as f64);
+        let (follow, home) = (rate(tally[0]), rate(tally[1]));
+        let got: Vec<f64> = [follow, home].into_iter().flatten().collect();
+        let score = got.iter().sum::<f64>() / got.len().max(1) as f64;
+        let c = Candidate {
+            model: model.to_path_buf(),
+            weights_blake3: policy.weights_hash(),
+            follow,
+            home,
+            score,
+        };
+        on_event(RecipeEvent::Selected(&c));
+        Ok(c)
+    }
+
+    /// The estimated seconds of phase `i` (0-based) when the data holds
+    /// `data_episodes`.
+    fn estimate_s(&self, phase: &PhaseConfig, data_episodes: u64) -> f64 {
+        let batch = phase
+            .set
+            .iter()
+            .find_map(|s| {
+                let (k, v) = s.split_once('=')?;
+                (k.trim() == "batch_size").then(|| v.trim().parse::<f64>().ok())?
+            })
+            .unwrap_or(self.base.batch_size as f64);
+        let select_eps: f64 = self
+            .suites
+            .iter()
+            .map(|s| s.manifest.episodes.len() as f64)
+            .sum::<f64>()
+            / rate::SELECT;
+        let rollout_eps = self.rollouts.as_ref().map_or(0.0, |r| {
+            f64::from(r.shard_count()) * f64::from(r.episodes_per_shard)
+        });
+        let train = phase.steps as f64 * batch
+            / if phase.kind.frozen() {
+                rate::FROZEN
+            } else {
+                rate::FULL
+            };
+        let cache = data_episodes as f64 / rate::CACHE;
+        let rounds = phase.beta.len() as f64;
+        match phase.kind {
+            PhaseKind::Train | PhaseKind::Frozen => train + 2.0 * select_eps,
+            PhaseKind::Refresh => train + cache + 2.0 * select_eps,
+            PhaseKind::Cache => cache,
+            PhaseKind::Dagger => rounds * (rollout_eps / rate::ROLLOUTS + train + select_eps),
+            PhaseKind::FrozenDagger => {
+                rounds
+                    * (rollout_eps / rate::ROLLOUTS
+                        + rollout_eps / rate::CACHE
+                        + train
+                        + select_eps)
+            }
+        }
+    }
+
+    /// Estimated seconds of phases `from..` (0-based), the data holding
+    /// `data_episodes` at `from`.
+    fn left_s(&self, from: usize, mut data_episodes: u64) -> f64 {
+        let per_round = self.rollouts.as_ref().map_or(0, |r| {
+            u64::from(r.shard_count()) * u64::from(r.episodes_per_shard)
+        });
+        let mut s = 0.0;
+        for p in &self.cfg.phase[from..] {
+            s += self.estimate_s(p, data_episodes);
+            data_episodes += per_round * p.beta.len() as u64;
+        }
+        s
+    }
+}
+
+/// Where a run's weights start.
+enum Start {
+    /// Fresh weights.
+    Fresh,
+    /// All of a saved model's (`model.init`).
+    Init(PathBuf),
+    /// phi's of a saved model, the rest fresh (`model.init_phi`).
+    Phi(PathBuf),
+}
+
+/// The train runs' model directory of a run.
+fn model_of(run: &Path) -> PathBuf {
+    run.join("model")
+}
+
+/// Copy the chosen model into `OUT/model`.
+fn publish(out: &Path, chosen: &Candidate) -> Result<Candidate, DaggerError> {
+    let src = chosen.model.clone();
+    let io = |op: &'static str, path: &Path| {
+        let path = path.to_path_buf();
+        move |e: std::io::Error| rpf_train::TrainError::Io(rpf_core::fsio::io_error(op, &path)(e))
+    };
+    rpf_train::checkpoint::replace_dir(out, MODEL_DIR, rpf_model::CARD_FILE, |tmp| {
+        for entry in std::fs::read_dir(&src).map_err(io("reading", &src))? {
+            let entry = entry.map_err(io("reading", &src))?;
+            let to = tmp.join(entry.file_name());
+            std::fs::copy(entry.path(), &to).map_err(io("copying to", &to))?;
+        }
+        Ok(())
+    })
+    .map_err(|source| DaggerError::Train {
+        round: 0,
+        run: out.to_path_buf(),
+        source: Box::new(source),
+    })?;
+    Ok(Candidate {
+        model: out.join(MODEL_DIR),
+        ..chosen.clone()
+    })
+}
+
+/// Read and check everything the recipe names (see [`run`]); the scenes
+/// of the selection suites are resolved (missing houses generated) only
+/// when `resolve` is set.
+fn open<'a>(
+    cfg: &'a RecipeConfig,
+    config: &Path,
+    opts: &RecipeOptions,
+    out: &'a Path,
+    resolve: bool,
+) -> Result<(Recipe<'a>, DatagenConfig, Option<DatagenConfig>), DaggerError> {
+    cfg.check().map_err(|m| err_config(config, m))?;
+    let base = cfg.read_train(&[])?;
+    let variant = opts.variant.unwrap_or(base.model.config.variant);
+    let data_cfg = read_datagen(&cfg.data)?;
+    let val_cfg = cfg.val_data.as_deref().map(read_datagen).transpose()?;
+    let rollouts = cfg.rollouts.as_deref().map(read_datagen).transpose()?;
+    let mut suites = Vec::new();
+    for path in &cfg.select.suites {
+        let manifest = EvalManifest::read(path).map_err(|e| err_config(path, e))?;
+        let scenes = if resolve {
+            rpf_eval::resolve::resolve_all(&manifest, &cfg.select.scenes, path)
+                .map_err(|e| err_config(path, e))?
+        } else {
+            BTreeMap::new()
+        };
+        suites.push(Suite { manifest, scenes });
+    }
+    if let Some(dir) = &cfg.start_phi {
+        RpfModel::read_card(dir).map_err(|e| err_config(config, format!("start_phi: {e}")))?;
+    }
+    let probe = Path::new("recipe-check.json");
+    let recipe = Recipe {
+        cfg,
+        out,
+        variant,
+        val_manifest: val_cfg
+            .as_ref()
+            .map(|v| out.join("manifests").join(format!("{}.json", v.name))),
+        base,
+        rollouts,
+        suites,
+        worked: Cell::new(false),
+    };
+    // Every phase's train config, with its overrides, before anything runs.
+    if recipe.base.model.init.is_some()
+        || recipe.base.model.init_phi.is_some()
+        || recipe.base.features.is_some()
+    {
+        return Err(err_config(
+            &cfg.train,
+            "a recipe's train config sets no model.init, model.init_phi or [features]: the recipe chooses each run's start and which runs freeze phi",
+        ));
+    }
+    let mut model_overrides: Vec<String> = Vec::new();
+    for (i, p) in cfg.phase.iter().enumerate() {
+        if p.kind.trains() {
+            let start = match (i, p.kind, &cfg.start_phi) {
+                (0, PhaseKind::Train, None) => Start::Fresh,
+                (0, PhaseKind::Train, Some(m)) => Start::Phi(m.clone()),
+                _ if p.fresh_controller => Start::Phi(probe.to_path_buf()),
+                _ => Start::Init(probe.to_path_buf()),
+            };
+            recipe.train_config(i + 1, p, 0, probe, &model_overrides, &start)?;
+        }
+        model_overrides.extend(p.model.iter().cloned());
+    }
+    Ok((recipe, data_cfg, val_cfg))
+}
+
+/// The checks [`run`] makes before it makes anything: the recipe's values,
+/// every config it names, every phase's train config with its overrides,
+/// and its selection suites (read, their scenes not resolved).
+pub fn check(cfg: &RecipeConfig, config: &Path, opts: &RecipeOptions) -> Result<(), DaggerError> {
+    open(cfg, config, opts, Path::new("OUT"), false).map(|_| ())
+}
+
+/// Run (or continue) the recipe `cfg` (read from `config`) into `out`.
+///
+/// Every config the recipe names, every phase's train config with its
+/// overrides and every validation suite is read and checked before
+/// anything is made. Then the expert and validation data are made (or
+/// found), and the phases run in order: each starts from the model the
+/// phase before it chose. Everything a phase makes is content-addressed
+/// (shards, training runs, feature files, validation results), so a run
+/// stopped anywhere and started again with the same command continues
+/// where it stopped and ends with what an uninterrupted run makes; the
+/// wall time of every finished phase is kept from the session it ran in.
+pub fn run(
+    cfg: &RecipeConfig,
+    config: &Path,
+    opts: &RecipeOptions,
+    out: &Path,
+    stop: &dyn Stop,
+    on_event: &mut dyn FnMut(RecipeEvent<'_>),
+) -> Result<RecipeReport, DaggerError> {
+    let (recipe, data_cfg, val_cfg) = open(cfg, config, opts, out, true)?;
+    let variant = recipe.variant;
+    let start_phi = match &cfg.start_phi {
+        Some(dir) => Some(recipe.select(dir, on_event)?),
+        None => None,
+    };
+
+    std::fs::create_dir_all(out).map_err(|e| err_config(out, e))?;
+    let config_hash = rpf_core::canonical_hash("rpf recipe v1", &(cfg, variant.name()))
+        .expect("a recipe serialises");
+    let record_path = out.join(RECIPE_FILE);
+    let previous: Option<RecipeReport> = match std::fs::read(&record_path) {
+        Ok(bytes) => {
+            let r: RecipeReport =
+                serde_json::from_slice(&bytes).map_err(|e| err_config(&record_path, e))?;
+            if r.config_hash != config_hash {
+                return Err(err_config(
+                    &record_path,
+                    format!(
+                        "this directory holds a run of another recipe or variant ({}, {}): choose another --out",
+                        r.config.display(),
+                        r.variant.name()
+                    ),
+                ));
+            }
+            Some(r)
+        }
+        Err(_) => None,
+    };
+    // Time already spent in the unit that was interrupted.
+    let carried = |unit: usize| {
+        previous
+            .as_ref()
+            .and_then(|p| p.partial)
+            .filter(|p| p.phase == unit)
+            .map_or(0.0, |p| p.wall_s)
+    };
+    let mut report = RecipeReport {
+        format: RECIPE_FORMAT,
+        config: config.to_path_buf(),
+        config_hash,
+        variant,
+        start_phi: start_phi.clone(),
+        data: None,
+        phases: Vec::new(),
+        partial: None,
+        wall_s: 0.0,
+        model: None,
+        interrupted: false,
+        signal: None,
+    };
+    let stopped = |mut report: RecipeReport, unit: usize, since: Instant, carried: f64| {
+        report.interrupted = true;
+        report.signal = stop.signal();
+        report.partial = Some(Partial {
+            phase: unit,
+            wall_s: carried + since.elapsed().as_secs_f64(),
+        });
+        write_json(&record_path, &report).map(|()| report)
+    };
+
+    // The data.
+    let t0 = Instant::now();
+    let dopts = recipe.datagen_opts();
+    on_event(RecipeEvent::Data {
+        dataset: &data_cfg.name,
+    });
+    let expert: Rollouts = roll_out(0, &data_cfg, None, 1.0, &dopts, &mut |e| {
+        on_event(RecipeEvent::Dagger(e))
+    })?;
+    let mut built = expert.built;
+    if let Some(v) = &val_cfg {
+        on_event(RecipeEvent::Data { dataset: &v.name });
+        built += roll_out(0, v, None, 1.0, &dopts, &mut |e| {
+            on_event(RecipeEvent::Dagger(e))
+        })?
+        .built;
+    }
+    if built > 0 {
+        recipe.worked.set(true);
+    }
+    let data_wall = previous
+        .as_ref()
+        .and_then(|p| p.data.as_ref())
+        .map_or_else(|| carried(0) + t0.elapsed().as_secs_f64(), |d| d.wall_s);
+    report.data = Some(DataRecord {
+        expert: expert.data.clone(),
+        episodes: expert.manifest.rows(),
+        val: recipe.val_manifest.clone(),
+        wall_s: data_wall,
+    });
+    report.wall_s = data_wall;
+    write_json(&record_path, &report)?;
+    if recipe.stop_now(stop) {
+        return stopped(report, 1, Instant::now(), carried(1));
+    }
+
+    let mut state = State {
+        data: expert.data.clone(),
+        parts: vec![expert.manifest],
+        model: start_phi,
+        model_overrides: Vec::new(),
+        rounds: 0,
+    };
+    // The measured and estimated seconds of the phases run in this process.
+    let (mut measured, mut estimated) = (0.0, 0.0);
+    let total = cfg.phase.len();
+    for (i, phase) in cfg.phase.iter().enumerate() {
+        let index = i + 1;
+        let t = Instant::now();
+        let carried_s = carried(index);
+        let episodes_now: u64 = state.parts.iter().map(|p| p.rows()).sum();
+        let correction = if estimated > 0.0 {
+            measured / estimated
+        } else {
+            1.0
+        };
+        on_event(RecipeEvent::Phase {
+            index,
+            total,
+            phase,
+            left_s: correction * recipe.left_s(i, episodes_now),
+        });
+        let done = run_phase(&recipe, index, phase, &mut state, stop, on_event)?;
+        let Some(mut record) = done else {
+            return stopped(report, index, t, carried_s);
+        };
+        let took = t.elapsed().as_secs_f64();
+        let fresh = previous
+            .as_ref()
+            .and_then(|p| p.phases.get(i))
+            .filter(|r| r.name == record.name);
+        record.wall_s = match fresh {
+            // Finished in an earlier session: its time then.
+            Some(r) => r.wall_s,
+            None => {
+                measured += took;
+                estimated += recipe.estimate_s(phase, episodes_now);
+                carried_s + took
+            }
+        };
+        report.wall_s += record.wall_s;
+        let correction = if estimated > 0.0 {
+            measured / estimated
+        } else {
+            1.0
+        };
+        let left = if index < total {
+            correction * recipe.left_s(index, record.data_episodes)
+        } else {
+            0.0
+        };
+        report.phases.push(record);
+        write_json(&record_path, &report)?;
+        on_event(RecipeEvent::PhaseDone {
+            record: report.phases.last().expect("just pushed"),
+            left_s: left,
+        });
+        if recipe.stop_now(stop) && index < total {
+            return stopped(report, index + 1, Instant::now(), carried(index + 1));
+        }
+    }
+    let chosen = state
+        .model
+        .as_ref()
+        .expect("a checked recipe trains a model");
+    report.model = Some(publish(out, chosen)?);
+    write_json(&record_path, &report)?;
+    Ok(report)
+}
+
+/// Run one phase; None when a stop request ended it early.
+fn run_phase(
+    recipe: &Recipe<'_>,
+    index: usize,
+    phase: &PhaseConfig,
+    state: &mut State,
+    stop: &dyn Stop,
+    on_event: &mut dyn FnMut(RecipeEvent<'_>),
+) -> Result<Option<PhaseRecord>, DaggerError> {
+    let before: u64 = state.parts.iter().map(|p| p.rows()).sum();
+    let mut record = PhaseRecord {
+        index,
+        name: phase.name.clone(),
+        kind: phase.kind,
+        wall_s: 0.0,
+        new_episodes: 0,
+        data_episodes: before,
+        runs: Vec::new(),
+        cache: None,
+        candidates: Vec::new(),
+        chosen: state.model.clone(),
+    };
+    let incoming = state.model.clone();
+    let mut trained: Vec<PathBuf> = Vec::new();
+    let datasets = recipe.base.data.datasets.clone();
+    match phase.kind {
+        PhaseKind::Cache => {
+            let model = state.model.as_ref().expect("checked: a model before it");
+            let Some(c) = cache(recipe, &model.model, &state.data, &datasets, stop, on_event)?
+            else {
+                return Ok(None);
+            };
+            record.cache = Some(c);
+            return Ok(Some(record));
+        }
+        PhaseKind::Train | PhaseKind::Frozen | PhaseKind::Refresh => {
+            let dir = recipe.run_dir(index, phase, None);
+            let from = state.model.as_ref().map(|m| m.model.clone());
+            let start = match (phase.kind, phase.fresh_controller, from) {
+                // The first phase: fresh weights, or phi from start_phi.
+                (PhaseKind::Train, _, Some(m)) if index == 1 => Start::Phi(m),
+                (_, true, Some(m)) => Start::Phi(m),
+                (_, _, Some(m)) => Start::Init(m),
+                (_, _, None) => Start::Fresh,
+            };
+            let c = recipe.train_config(
+                index,
+                phase,
+                0,
+                &state.data,
+                &state.model_overrides,
+                &start,
+            )?;
+            on_event(RecipeEvent::Run(&dir));
+            let episodes = state.parts.iter().map(|p| p.rows()).sum();
+            let r = train_round(0, &c, &dir, stop, &mut |e| recipe.forward(e, on_event))?;
+            if r.interrupted {
+                return Ok(None);
+            }
+            record.runs.push(RunPart {
+                round: None,
+                beta: None,
+                rollouts: None,
+                run: dir.clone(),
+                steps: r.total,
+                trained_on_episodes: episodes,
+                best: r.best,
+            });
+            trained.push(model_of(&dir));
+        }
+        PhaseKind::Dagger | PhaseKind::FrozenDagger => {
+            let template = recipe
+                .rollouts
+                .as_ref()
+                .expect("checked: rollouts for rounds");
+            let mut current = state
+                .model
+                .as_ref()
+                .map(|m| m.model.clone())
+                .expect("checked: a model before it");
+            for (k, &beta) in phase.beta.iter().enumerate() {
+                let round = u32::try_from(k + 1).expect("few rounds");
+                state.rounds += 1;
+                let mut rc = template.clone();
+                rc.name = format!("{}-{}-r{round}", template.name, phase.name);
+                if recipe.variant != Variant::Rpf {
+                    rc.name = format!("{}-{}", rc.name, recipe.variant.name());
+                }
+                rc.seed = template.seed + u64::from(state.rounds);
+                let made = roll_out(
+                    state.rounds,
+                    &rc,
+                    Some(&current),
+                    beta,
+                    &recipe.datagen_opts(),
+                    &mut |e| on_event(RecipeEvent::Dagger(e)),
+                )?;
+                if made.built > 0 {
+                    recipe.worked.set(true);
+                }
+                let episodes = made.manifest.rows();
+                state.parts.push(made.manifest);
+                let aggregate =
+                    DatasetManifest::aggregate(&format!("{}-all", rc.name), &state.parts)?;
+                let path = recipe.manifests().join(format!("{}.json", aggregate.name));
+                aggregate.write(&path)?;
+                state.data = path;
+                if recipe.stop_now(stop) {
+                    return Ok(None);
+                }
+                let dir = recipe.run_dir(index, phase, Some(round));
+                let c = recipe.train_config(
+                    index,
+                    phase,
+                    round,
+                    &state.data,
+                    &state.model_overrides,
+                    &Start::Init(current.clone()),
+                )?;
+                on_event(RecipeEvent::Run(&dir));
+                let r = train_round(round, &c, &dir, stop, &mut |e| recipe.forward(e, on_event))?;
+                if r.interrupted {
+                    return Ok(None);
+                }
+                record.runs.push(RunPart {
+                    round: Some(round),
+                    beta: Some(beta),
+                    rollouts: Some(RolloutRecord {
+                        data: made.data,
+                        episodes,
+                        stats: made.stats,
+                    }),
+                    run: dir.clone(),
+                    steps: r.total,
+                    trained_on_episodes: aggregate.rows(),
+                    best: r.best,
+                });
+                current = model_of(&dir);
+                trained.push(current.clone());
+            }
+        }
+    }
+    state.model_overrides.extend(phase.model.iter().cloned());
+    record.data_episodes = state.parts.iter().map(|p| p.rows()).sum();
+    record.new_episodes = record.data_episodes - before;
+
+    // The phase's model, chosen on the selection suites.
+    let mut candidates = Vec::new();
+    // A network that changed shape cannot go back to the incoming one.
+    let comparable = phase.model.is_empty() && !phase.fresh_controller;
+    if phase.choose == Choose::Best
+        && comparable
+        && let Some(m) = &incoming
+    {
+        candidates.push(recipe.select(&m.model, on_event)?);
+    }
+    let last = trained.len();
+    for (k, dir) in trained.iter().enumerate() {
+        if phase.choose == Choose::Last && k + 1 < last {
+            continue;
+        }
+        candidates.push(recipe.select(dir, on_event)?);
+        if recipe.stop_now(stop) {
+            return Ok(None);
+        }
+    }
+    let mut best: Option<&Candidate> = None;
+    for c in &candidates {
+        if best.is_none_or(|b| c.score > b.score) {
+            best = Some(c);
+        }
+    }
+    let chosen = best.cloned().expect("a phase that trains has a candidate");
+    state.model = Some(chosen.clone());
+    record.chosen = Some(chosen);
+    record.candidates = candidates;
+
+    // A refreshed phi: the cache of all the data for the chosen model.
+    if phase.kind == PhaseKind::Refresh {
+        let m = state.model.as_ref().expect("just chosen").model.clone();
+        let Some(c) = cache(recipe, &m, &state.data, &datasets, stop, on_event)? else {
+            return Ok(None);
+        };
+        record.cache = Some(c);
+    }
+    Ok(Some(record))
+}
+
+/// phi's features of every image of `data` under the model in `model`,
+/// into the feature cache, one shard at a time (a stop request is honoured
+/// between shards, every file written being complete); None when a stop
+/// request ended it early.
+fn cache(
+    recipe: &Recipe<'_>,
+    model: &Path,
+    data: &Path,
+    datasets: &Path,
+    stop: &dyn Stop,
+    on_event: &mut dyn FnMut(RecipeEvent<'_>),
+) -> Result<Option<CacheRecord>, DaggerError> {
+    let model_err = |e: rpf_model::ModelError| DaggerError::Select {
+        model: model.to_path_buf(),
+        source: Box::new(e),
+    };
+    let m = RpfModel::load(model, &Device::flex()).map_err(model_err)?;
+    let phi = m.phi_hash().map_err(model_err)?;
+    let manifest = DatasetManifest::read(data)?;
+    let source = DatasetSource::new(&manifest, datasets, m.config().image_size());
+    let never = std::sync::atomic::AtomicBool::new(false);
+    let total = manifest.shards.len();
+    let header = DatasetManifest {
+        shards: Vec::new(),
+        ..manifest.clone()
+    };
+    let mut computed = 0;
+    for (i, entry) in manifest.shards.iter().enumerate() {
+        let path = rpf_train::features::feature_path(&recipe.cfg.features, phi, entry);
+        let made = !path.is_file();
+        if made {
+            let one = DatasetManifest {
+                shards: vec![entry.clone()],
+                ..header.clone()
+            };
+            load_features(&m, &one, &source, &recipe.cfg.features, &never, &mut |_| {}).map_err(
+                |source| DaggerError::Train {
+                    round: 0,
+                    run: model.to_path_buf(),
+                    source: Box::new(source),
+                },
+            )?;
+            computed += 1;
+            recipe.worked.set(true);
+        }
+        on_event(RecipeEvent::Features(ShardFeatures {
+            done: i + 1,
+            total,
+            computed: made,
+        }));
+        if recipe.stop_now(stop) && i + 1 < total {
+            return Ok(None);
+        }
+    }
+    Ok(Some(CacheRecord {
+        phi,
+        shards: total,
+        computed,
+    }))
+}

@@ -1,0 +1,368 @@
+//! The recipe on real tiny data: every phase kind runs and is recorded, a
+//! run stopped in every phase and continued ends with the bytes of an
+//! uninterrupted one, and a bad recipe is refused before anything is made.
+
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use rpf_dagger::recipe::{
+    Choose, MODEL_DIR, PhaseConfig, PhaseKind, RECIPE_FILE, RecipeConfig, RecipeOptions,
+    RecipeReport, SelectConfig, run,
+};
+use rpf_eval::freeze::{SceneSuite, freeze_scenes};
+use rpf_eval::manifest::Axis;
+use rpf_scenes::Camera;
+use rpf_sim::episode::Task;
+use rpf_train::Stop;
+
+fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+/// Shared inputs: the tiny train and datagen configs pointed at a fixture
+/// directory, and a selection suite frozen at the tiny model's resolution.
+struct Fixture {
+    root: PathBuf,
+    train: PathBuf,
+    data: PathBuf,
+    rollouts: PathBuf,
+    suite: PathBuf,
+}
+
+fn q(p: &Path) -> String {
+    format!("{:?}", p.display().to_string())
+}
+
+fn fixture() -> &'static Fixture {
+    static F: OnceLock<Fixture> = OnceLock::new();
+    F.get_or_init(|| {
+        let root = Path::new(env!("CARGO_TARGET_TMPDIR")).join("rpf-recipe-fixture");
+        std::fs::create_dir_all(&root).unwrap();
+        let scenes = root.join("scenes");
+        let train = std::fs::read_to_string(repo().join("configs/train/tiny.toml"))
+            .unwrap()
+            .replace("\"datasets\"", &q(&root.join("datasets")))
+            .replace("\"datasets/scenes\"", &q(&scenes));
+        let data = std::fs::read_to_string(repo().join("configs/datagen/tiny.toml"))
+            .unwrap()
+            .replace("\"datasets/scenes\"", &q(&scenes));
+        let rollouts = data
+            .replace("name = \"tiny\"", "name = \"tiny-rollouts\"")
+            .replace("random_action_rate = 0.2", "random_action_rate = 0.0");
+        assert!(rollouts.contains("random_action_rate = 0.0"));
+        let f = Fixture {
+            train: root.join("train.toml"),
+            data: root.join("data.toml"),
+            rollouts: root.join("rollouts.toml"),
+            suite: root.join("select.json"),
+            root,
+        };
+        std::fs::write(&f.train, train).unwrap();
+        std::fs::write(&f.data, data).unwrap();
+        std::fs::write(&f.rollouts, rollouts).unwrap();
+        // The selection suite: two base episodes per task on a validation house.
+        rpf_scenes::house::generate_split(&scenes, rpf_scenes::Split::Val, 0..1, &|| {}).unwrap();
+        let house = rpf_scenes::house::house_dir(&scenes, rpf_scenes::Split::Val, 0);
+        let suite = SceneSuite {
+            name: "select".into(),
+            description: "recipe test".into(),
+            settings: vec![
+                (Task::Follow, Axis::Base, 0.0),
+                (Task::Home, Axis::Base, 0.0),
+            ],
+            episodes_per_scene: 2,
+            seed: 5,
+        };
+        let camera = Camera {
+            width: 32,
+            height: 32,
+            ..Camera::default()
+        };
+        let m = freeze_scenes(&suite, &[house], &camera).unwrap();
+        m.write(&f.suite).unwrap();
+        f
+    })
+}
+
+fn phase(name: &str, kind: PhaseKind, steps: u64, beta: &[f64]) -> PhaseConfig {
+    PhaseConfig {
+        name: name.into(),
+        kind,
+        steps,
+        beta: beta.to_vec(),
+        set: vec!["val.every=2".into(), "checkpoint.every=1".into()],
+        fresh_controller: false,
+        model: Vec::new(),
+        choose: Choose::Best,
+    }
+}
+
+/// A recipe with every phase kind, a few steps each.
+fn recipe() -> RecipeConfig {
+    let f = fixture();
+    let mut cache = phase("cache", PhaseKind::Cache, 0, &[]);
+    cache.set.clear();
+    let mut wide = phase("wide", PhaseKind::Frozen, 3, &[]);
+    wide.fresh_controller = true;
+    wide.model = vec!["model.gru_hidden=48".into()];
+    wide.set.push("batch_size=4".into());
+    // The last phase takes its own model, whatever the suite says.
+    let mut refresh = phase("refresh", PhaseKind::Refresh, 2, &[]);
+    refresh.choose = Choose::Last;
+    RecipeConfig {
+        train: f.train.clone(),
+        data: f.data.clone(),
+        // The tiny data has no validation split; its own episodes stand in.
+        val_data: Some(f.data.clone()),
+        rollouts: Some(f.rollouts.clone()),
+        start_phi: None,
+        features: f.root.join("features"),
+        select: SelectConfig {
+            suites: vec![f.suite.clone()],
+            scenes: f.root.join("scenes"),
+        },
+        phase: vec![
+            phase("full", PhaseKind::Train, 3, &[]),
+            phase("dagger", PhaseKind::Dagger, 2, &[0.5]),
+            cache,
+            wide,
+            phase("rounds", PhaseKind::FrozenDagger, 2, &[0.0]),
+            refresh,
+        ],
+    }
+}
+
+/// A stop request after `after` polls.
+struct StopAfter {
+    after: usize,
+    polls: AtomicUsize,
+}
+
+impl Stop for StopAfter {
+    fn requested(&self) -> bool {
+        self.polls.fetch_add(1, Ordering::Relaxed) >= self.after
+    }
+}
+
+fn stop_after(after: usize) -> StopAfter {
+    StopAfter {
+        after,
+        polls: AtomicUsize::new(0),
+    }
+}
+
+fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut files: Vec<_> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| {
+            let e = e.unwrap();
+            (
+                e.file_name().to_string_lossy().into_owned(),
+                std::fs::read(e.path()).unwrap(),
+            )
+        })
+        .collect();
+    files.sort();
+    files
+}
+
+/// The record without what depends on when and in how many sessions it ran.
+fn timeless(mut r: RecipeReport) -> RecipeReport {
+    r.wall_s = 0.0;
+    r.partial = None;
+    if let Some(d) = r.data.as_mut() {
+        d.wall_s = 0.0;
+    }
+    for p in &mut r.phases {
+        p.wall_s = 0.0;
+        // What the cache already held depends on the sessions, too.
+        if let Some(c) = p.cache.as_mut() {
+            c.computed = 0;
+        }
+    }
+    r
+}
+
+fn config_path(dir: &Path) -> PathBuf {
+    dir.join("recipe.toml")
+}
+
+#[test]
+fn every_phase_kind_runs_and_a_run_stopped_in_every_phase_ends_as_an_uninterrupted_one() {
+    let mut cfg = recipe();
+    let dir = tempfile::tempdir().unwrap();
+    cfg.features = dir.path().join("features");
+    let opts = RecipeOptions::default();
+
+    // First stopped at the first poll every time: each call makes one step
+    // of progress (a training step, a round's roll-outs, a shard's
+    // features, a candidate's validation) and stops at the next chance. It
+    // runs first, so that it makes the feature files (of this test's own
+    // cache) rather than finding them.
+    let parts = dir.path().join("parts");
+    let mut stopped_in = std::collections::BTreeSet::new();
+    let mut calls = 0;
+    let last = loop {
+        let r = run(
+            &cfg,
+            &config_path(dir.path()),
+            &opts,
+            &parts,
+            &stop_after(0),
+            &mut |_| {},
+        )
+        .unwrap();
+        if !r.interrupted {
+            break r;
+        }
+        stopped_in.insert(r.partial.unwrap().phase);
+        calls += 1;
+        assert!(
+            calls < 200,
+            "a run stopped at every chance makes no progress"
+        );
+    };
+    assert_eq!(
+        stopped_in.into_iter().collect::<Vec<_>>(),
+        [1, 2, 3, 4, 5, 6],
+        "stopped in every phase"
+    );
+
+    // Then uninterrupted.
+
+    let whole = dir.path().join("whole");
+    let report = run(
+        &cfg,
+        &config_path(dir.path()),
+        &opts,
+        &whole,
+        &stop_after(usize::MAX),
+        &mut |_| {},
+    )
+    .unwrap();
+    assert!(!report.interrupted);
+    let kinds: Vec<PhaseKind> = report.phases.iter().map(|p| p.kind).collect();
+    assert_eq!(kinds, cfg.phase.iter().map(|p| p.kind).collect::<Vec<_>>());
+    let data = report.data.as_ref().unwrap();
+    assert_eq!(data.episodes, 8);
+    // Each DAgger round added the tiny config's 8 episodes.
+    let added: Vec<u64> = report.phases.iter().map(|p| p.new_episodes).collect();
+    assert_eq!(added, [0, 8, 0, 0, 8, 0]);
+    assert_eq!(report.phases[5].data_episodes, 24);
+    // The cache phase and the refresh (which keeps its own model) filled
+    // the cache, for two phis.
+    let cache = report.phases[2].cache.as_ref().unwrap();
+    let refresh = report.phases[5].cache.as_ref().unwrap();
+    assert_eq!((cache.shards, refresh.shards), (4, 6));
+    assert_ne!(cache.phi, refresh.phi);
+    // Phases that can go back choose between their start and their runs;
+    // a fresh controller cannot.
+    assert_eq!(report.phases[1].candidates.len(), 2);
+    assert_eq!(report.phases[3].candidates.len(), 1);
+    for (p, c) in report.phases.iter().zip(&cfg.phase) {
+        let chosen = p.chosen.as_ref().unwrap();
+        match (c.choose, p.candidates.last()) {
+            (Choose::Best, Some(_)) => {
+                let best = p
+                    .candidates
+                    .iter()
+                    .map(|c| c.score)
+                    .fold(f64::MIN, f64::max);
+                assert_eq!(chosen.score, best, "phase {}", p.name);
+            }
+            (Choose::Last, Some(last)) => assert_eq!(chosen, last, "phase {}", p.name),
+            // The cache phase keeps the model it started from.
+            (_, None) => assert_eq!(Some(chosen), report.phases[1].chosen.as_ref()),
+        }
+    }
+    // Choosing the last one validates only it.
+    assert_eq!(report.phases[5].candidates.len(), 1);
+    // The wider controller holds from its phase on.
+    let card = rpf_model::RpfModel::read_card(&whole.join(MODEL_DIR)).unwrap();
+    assert_eq!(card.config.gru_hidden, 48);
+    let chosen = report.phases[5].chosen.as_ref().unwrap();
+    assert_eq!(
+        report.model.as_ref().unwrap().weights_blake3,
+        chosen.weights_blake3
+    );
+    assert_eq!(files(&whole.join(MODEL_DIR)), files(&chosen.model));
+    let recorded: RecipeReport =
+        serde_json::from_slice(&std::fs::read(whole.join(RECIPE_FILE)).unwrap()).unwrap();
+    assert_eq!(recorded, report);
+
+    assert_eq!(files(&parts.join(MODEL_DIR)), files(&whole.join(MODEL_DIR)));
+    // Paths differ by the output directory only.
+    let moved = |r: RecipeReport, from: &Path| {
+        let text = serde_json::to_string(&timeless(r)).unwrap();
+        text.replace(&from.display().to_string(), "OUT")
+    };
+    assert_eq!(moved(last, &parts), moved(report, &whole));
+}
+
+#[test]
+fn a_bad_recipe_is_refused_before_anything_is_made() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let refused = |cfg: RecipeConfig, what: &str| {
+        let e = run(
+            &cfg,
+            &config_path(dir.path()),
+            &RecipeOptions::default(),
+            &out,
+            &stop_after(usize::MAX),
+            &mut |_| {},
+        )
+        .unwrap_err();
+        let text = format!("{e:#}");
+        let chain = std::iter::successors(Some(&e as &dyn std::error::Error), |e| e.source())
+            .map(|e| e.to_string())
+            .collect::<Vec<_>>()
+            .join(": ");
+        assert!(
+            text.contains(what) || chain.contains(what),
+            "{chain} should say {what:?}"
+        );
+        assert!(!out.exists(), "nothing is written for a refused recipe");
+    };
+    // A bad value in the last phase's overrides.
+    let mut cfg = recipe();
+    cfg.phase[5].set.push("optim.lr=-1".into());
+    refused(cfg, "optim.lr");
+    // An unknown key.
+    let mut cfg = recipe();
+    cfg.phase[3].set.push("optim.lrr=1".into());
+    refused(cfg, "lrr");
+    // A missing selection suite.
+    let mut cfg = recipe();
+    cfg.select.suites = vec![dir.path().join("nowhere.json")];
+    refused(cfg, "nowhere.json");
+    // A phase of a kind that needs a model first.
+    let mut cfg = recipe();
+    cfg.phase.remove(0);
+    refused(cfg, "needs a model before it");
+}
+
+#[test]
+fn every_committed_recipe_passes_the_checks_made_before_anything_runs() {
+    let dir = repo().join("configs/recipe");
+    let mut n = 0;
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let path = entry.unwrap().path();
+        let mut cfg = RecipeConfig::read(&path).unwrap();
+        // Paths in committed configs are relative to the repository root.
+        let root = |p: &mut PathBuf| *p = repo().join(&*p);
+        root(&mut cfg.train);
+        root(&mut cfg.data);
+        cfg.val_data.iter_mut().for_each(root);
+        cfg.rollouts.iter_mut().for_each(root);
+        cfg.start_phi.iter_mut().for_each(root);
+        cfg.select.suites.iter_mut().for_each(root);
+        for variant in [None, Some(rpf_model::Variant::NoVisualMemory)] {
+            rpf_dagger::recipe::check(&cfg, &path, &RecipeOptions { variant })
+                .unwrap_or_else(|e| panic!("{}: {e:?}", path.display()));
+        }
+        n += 1;
+    }
+    assert!(n >= 2);
+}
