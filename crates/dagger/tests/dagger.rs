@@ -248,7 +248,7 @@ fn an_interrupted_dagger_run_continued_equals_an_uninterrupted_one() {
 
 #[test]
 fn every_committed_dagger_config_parses_with_its_train_and_rollout_configs() {
-    let dir = repo().join("configs/dagger");
+    let dir = repo().join("configs/experiments/dagger");
     let mut n = 0;
     for entry in std::fs::read_dir(&dir).unwrap() {
         let path = entry.unwrap().path();
