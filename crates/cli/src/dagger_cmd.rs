@@ -8,7 +8,7 @@ use clap::Args;
 use indicatif::ProgressBar;
 use rpf_dagger::{DaggerConfig, DaggerEvent};
 
-use crate::progress::progress_bar;
+use crate::progress::{progress_bar, shards_made};
 use crate::train_cmd::{TrainProgress, signal_status, stop_on_signals};
 
 /// Run (or continue) DAgger: round 0 trains on expert data; each later
@@ -58,13 +58,7 @@ pub fn run(args: DaggerArgs) -> Result<ExitCode> {
             if let Some(b) = rollouts.take() {
                 b.finish_and_clear();
             }
-            println!(
-                "  roll-outs: {} shards made, {} already made; {} episodes in {:.1} s",
-                r.built.len(),
-                r.skipped.len(),
-                r.episodes,
-                r.seconds
-            );
+            println!("{}", shards_made("roll-outs", r));
         }
         DaggerEvent::Train(e) => {
             if let Some(t) = train.as_mut() {

@@ -13,3 +13,14 @@ pub fn progress_bar(len: u64, what: &str) -> ProgressBar {
     );
     bar
 }
+
+/// What a datagen run made: `  <what>: N shards made, M already made; ...`.
+pub fn shards_made(what: &str, r: &rpf_datagen::run::RunReport) -> String {
+    format!(
+        "  {what}: {} shards made, {} already made; {} episodes in {:.1} s",
+        r.built.len(),
+        r.skipped.len(),
+        r.episodes,
+        r.seconds
+    )
+}

@@ -9,7 +9,7 @@ use indicatif::ProgressBar;
 use rpf_dagger::DaggerEvent;
 use rpf_dagger::recipe::{self, Candidate, RecipeConfig, RecipeEvent, RecipeOptions};
 
-use crate::progress::progress_bar;
+use crate::progress::{progress_bar, shards_made};
 use crate::train_cmd::{TrainProgress, parse_variant, signal_status, stop_on_signals};
 
 /// Train a policy by a recipe (configs/recipe/*.toml): make the expert
@@ -122,13 +122,7 @@ pub fn run(args: RecipeArgs) -> Result<ExitCode> {
             }
             RecipeEvent::Dagger(DaggerEvent::RolloutsDone(r)) => {
                 clear(&mut bar);
-                println!(
-                    "  data: {} shards made, {} already made; {} episodes in {:.1} s",
-                    r.built.len(),
-                    r.skipped.len(),
-                    r.episodes,
-                    r.seconds
-                );
+                println!("{}", shards_made("data", r));
             }
             RecipeEvent::Dagger(_) => {}
             RecipeEvent::Features(f) => {

@@ -35,8 +35,10 @@ const LAYERS: &[(&str, &[&str])] = &[
         "rpf-dagger",
         &[
             "rpf-core",
+            "rpf-scenes",
             "rpf-sim",
             "rpf-shards",
+            "rpf-model",
             "rpf-datagen",
             "rpf-eval",
             "rpf-train",

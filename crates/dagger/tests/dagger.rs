@@ -5,14 +5,15 @@
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
-use std::sync::atomic::{AtomicUsize, Ordering};
 
 use rpf_dagger::{DAGGER_FILE, DaggerConfig, DaggerReport, round_dir, run};
 use rpf_datagen::config::DatagenConfig;
 use rpf_datagen::policy::Behaviour;
 use rpf_datagen::run::{self as datagen, RunOptions};
 use rpf_shards::DatasetManifest;
-use rpf_train::{RunRecord, Stop};
+use rpf_train::RunRecord;
+
+mod common;
 
 fn repo() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
@@ -74,38 +75,8 @@ fn config(dir: &Path) -> DaggerConfig {
     }
 }
 
-/// A stop request after `after` polls.
-struct StopAfter {
-    after: usize,
-    polls: AtomicUsize,
-}
-
-impl Stop for StopAfter {
-    fn requested(&self) -> bool {
-        self.polls.fetch_add(1, Ordering::Relaxed) >= self.after
-    }
-}
-
-fn never() -> StopAfter {
-    StopAfter {
-        after: usize::MAX,
-        polls: AtomicUsize::new(0),
-    }
-}
-
 fn weights(dir: &Path) -> Vec<(String, Vec<u8>)> {
-    let mut files: Vec<_> = std::fs::read_dir(dir.join("model"))
-        .unwrap()
-        .map(|e| {
-            let e = e.unwrap();
-            (
-                e.file_name().to_string_lossy().into_owned(),
-                std::fs::read(e.path()).unwrap(),
-            )
-        })
-        .collect();
-    files.sort();
-    files
+    common::files(&dir.join("model"))
 }
 
 #[test]
@@ -113,7 +84,7 @@ fn each_round_trains_on_the_aggregate_of_all_rounds_so_far() {
     let dir = tempfile::tempdir().unwrap();
     let cfg = config(dir.path());
     let out = dir.path().join("dagger");
-    let report = run(&cfg, &out, &never(), &mut |_| {}).unwrap();
+    let report = run(&cfg, &out, &common::never(), &mut |_| {}).unwrap();
     assert!(!report.interrupted);
     assert_eq!(report.rounds.len(), 3);
     let recorded: DaggerReport =
@@ -185,7 +156,7 @@ fn a_round_zero_with_phi_from_another_model_starts_later_rounds_from_its_own_mod
     source.beta = vec![0.0];
     source.steps = 2;
     let source_out = dir.path().join("source-dagger");
-    run(&source, &source_out, &never(), &mut |_| {}).unwrap();
+    run(&source, &source_out, &common::never(), &mut |_| {}).unwrap();
     let phi = round_dir(&source, &source_out, 0).join("model");
 
     let mut cfg = config(&dir.path().join("phi"));
@@ -200,7 +171,7 @@ fn a_round_zero_with_phi_from_another_model_starts_later_rounds_from_its_own_mod
     cfg.beta = vec![0.0];
     cfg.steps = 2;
     let out = dir.path().join("dagger");
-    let report = run(&cfg, &out, &never(), &mut |_| {}).unwrap();
+    let report = run(&cfg, &out, &common::never(), &mut |_| {}).unwrap();
     assert_eq!(report.rounds.len(), 2);
     let r0 = record(&round_dir(&cfg, &out, 0));
     assert_eq!(r0.init_phi.map(|i| i.dir), Some(phi));
@@ -218,19 +189,16 @@ fn an_interrupted_dagger_run_continued_equals_an_uninterrupted_one() {
     let dir = tempfile::tempdir().unwrap();
     let cfg = config(dir.path());
     let whole = dir.path().join("whole");
-    let uninterrupted = run(&cfg, &whole, &never(), &mut |_| {}).unwrap();
+    let uninterrupted = run(&cfg, &whole, &common::never(), &mut |_| {}).unwrap();
 
     let parts = dir.path().join("parts");
     // Round 0 trains 8 steps (one poll each); the stop comes two steps
     // into round 1's training.
-    let stop = StopAfter {
-        after: 10,
-        polls: AtomicUsize::new(0),
-    };
+    let stop = common::stop_after(10);
     let first = run(&cfg, &parts, &stop, &mut |_| {}).unwrap();
     assert!(first.interrupted);
     assert_eq!(first.rounds.len(), 1, "only round 0 finished");
-    let continued = run(&cfg, &parts, &never(), &mut |_| {}).unwrap();
+    let continued = run(&cfg, &parts, &common::never(), &mut |_| {}).unwrap();
     assert!(!continued.interrupted);
     assert_eq!(continued.rounds.len(), uninterrupted.rounds.len());
     for (a, b) in continued.rounds.iter().zip(&uninterrupted.rounds) {
@@ -280,14 +248,14 @@ fn a_bad_rollout_config_or_round_override_is_refused_before_round_zero_trains() 
     let mut cfg = config(dir.path());
     cfg.round_overrides = vec!["optim.no_such_key=1".into()];
     let out = dir.path().join("dagger");
-    let e = run(&cfg, &out, &never(), &mut |_| {})
+    let e = run(&cfg, &out, &common::never(), &mut |_| {})
         .unwrap_err()
         .to_string();
     assert!(e.contains("train.toml"), "{e}");
     assert!(!round_dir(&cfg, &out, 0).exists(), "round 0 did not start");
     let mut cfg = config(dir.path());
     cfg.rollouts = dir.path().join("missing.toml");
-    let e = run(&cfg, &out, &never(), &mut |_| {})
+    let e = run(&cfg, &out, &common::never(), &mut |_| {})
         .unwrap_err()
         .to_string();
     assert!(e.contains("missing.toml"), "{e}");

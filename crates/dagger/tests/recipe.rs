@@ -4,7 +4,6 @@
 
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
-use std::sync::atomic::{AtomicUsize, Ordering};
 
 use rpf_dagger::recipe::{
     Choose, MODEL_DIR, PhaseConfig, PhaseKind, RECIPE_FILE, RecipeConfig, RecipeOptions,
@@ -14,7 +13,9 @@ use rpf_eval::freeze::{SceneSuite, freeze_scenes};
 use rpf_eval::manifest::Axis;
 use rpf_scenes::Camera;
 use rpf_sim::episode::Task;
-use rpf_train::Stop;
+
+mod common;
+use common::{files, never, stop_after};
 
 fn repo() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
@@ -133,40 +134,6 @@ fn recipe() -> RecipeConfig {
     }
 }
 
-/// A stop request after `after` polls.
-struct StopAfter {
-    after: usize,
-    polls: AtomicUsize,
-}
-
-impl Stop for StopAfter {
-    fn requested(&self) -> bool {
-        self.polls.fetch_add(1, Ordering::Relaxed) >= self.after
-    }
-}
-
-fn stop_after(after: usize) -> StopAfter {
-    StopAfter {
-        after,
-        polls: AtomicUsize::new(0),
-    }
-}
-
-fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
-    let mut files: Vec<_> = std::fs::read_dir(dir)
-        .unwrap()
-        .map(|e| {
-            let e = e.unwrap();
-            (
-                e.file_name().to_string_lossy().into_owned(),
-                std::fs::read(e.path()).unwrap(),
-            )
-        })
-        .collect();
-    files.sort();
-    files
-}
-
 /// The record without what depends on when and in how many sessions it ran.
 fn timeless(mut r: RecipeReport) -> RecipeReport {
     r.wall_s = 0.0;
@@ -237,7 +204,7 @@ fn every_phase_kind_runs_and_a_run_stopped_in_every_phase_ends_as_an_uninterrupt
         &config_path(dir.path()),
         &opts,
         &whole,
-        &stop_after(usize::MAX),
+        &never(),
         &mut |_| {},
     )
     .unwrap();
@@ -257,9 +224,10 @@ fn every_phase_kind_runs_and_a_run_stopped_in_every_phase_ends_as_an_uninterrupt
     assert_eq!((cache.shards, refresh.shards), (4, 6));
     assert_ne!(cache.phi, refresh.phi);
     // Phases that can go back choose between their start and their runs;
-    // a fresh controller cannot.
+    // a fresh controller and the first phase cannot.
     assert_eq!(report.phases[1].candidates.len(), 2);
     assert_eq!(report.phases[3].candidates.len(), 1);
+    assert_eq!(report.phases[0].candidates.len(), 1);
     for (p, c) in report.phases.iter().zip(&cfg.phase) {
         let chosen = p.chosen.as_ref().unwrap();
         match (c.choose, p.candidates.last()) {
@@ -310,7 +278,7 @@ fn a_bad_recipe_is_refused_before_anything_is_made() {
             &config_path(dir.path()),
             &RecipeOptions::default(),
             &out,
-            &stop_after(usize::MAX),
+            &never(),
             &mut |_| {},
         )
         .unwrap_err();

@@ -962,10 +962,12 @@ fn run_phase(
 
     // The phase's model, chosen on the selection suites.
     let mut candidates = Vec::new();
-    // A network that changed shape cannot go back to the incoming one.
-    let comparable = phase.model.is_empty() && !phase.fresh_controller;
+    // A network that starts new (the first phase, which may take phi of
+    // start_phi, or a fresh controller) does not go back to the model it
+    // took weights from.
+    let starts_new = phase.fresh_controller || (index == 1 && phase.kind == PhaseKind::Train);
     if phase.choose == Choose::Best
-        && comparable
+        && !starts_new
         && let Some(m) = &incoming
     {
         candidates.push(recipe.select(&m.model, on_event)?);
