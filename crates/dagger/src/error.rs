@@ -46,9 +46,10 @@ pub enum DaggerError {
         /// Its run directory.
         run: PathBuf,
     },
-    /// A model could not be loaded or validated on the selection suites.
-    #[error("validating {}", model.display())]
-    Select {
+    /// A model could not be loaded, validated on the selection suites or
+    /// run over the data for the feature cache.
+    #[error("model {}", model.display())]
+    Model {
         /// The model directory.
         model: PathBuf,
         /// Why.

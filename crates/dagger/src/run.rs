@@ -144,10 +144,11 @@ fn read_train_config(cfg: &DaggerConfig, overrides: &[String]) -> Result<TrainCo
     })
 }
 
-fn write_report(out: &Path, report: &DaggerReport) -> Result<(), DaggerError> {
-    let mut json = serde_json::to_vec_pretty(report).expect("a report serialises");
+/// Write a record as pretty JSON, atomically.
+pub(crate) fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), DaggerError> {
+    let mut json = serde_json::to_vec_pretty(value).expect("a record serialises");
     json.push(b'\n');
-    rpf_core::fsio::atomic_write(&out.join(DAGGER_FILE), &json)?;
+    rpf_core::fsio::atomic_write(path, &json)?;
     Ok(())
 }
 
@@ -282,7 +283,7 @@ pub fn run(
     };
     on_event(DaggerEvent::RoundDone(&record));
     report.rounds.push(record);
-    write_report(out, &report)?;
+    write_json(&out.join(DAGGER_FILE), &report)?;
     let mut parts = vec![expert];
 
     let manifests = out.join("manifests");
@@ -353,7 +354,7 @@ pub fn run(
         };
         on_event(DaggerEvent::RoundDone(&record));
         report.rounds.push(record);
-        write_report(out, &report)?;
+        write_json(&out.join(DAGGER_FILE), &report)?;
         if stop.requested() {
             return Ok(stopped(report));
         }

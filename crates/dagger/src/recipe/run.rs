@@ -25,7 +25,7 @@ use serde::{Deserialize, Serialize};
 
 use super::config::{Choose, PhaseConfig, PhaseKind, RecipeConfig};
 use crate::error::DaggerError;
-use crate::run::{DaggerEvent, Rollouts, quoted, roll_out, train_round};
+use crate::run::{DaggerEvent, Rollouts, quoted, roll_out, train_round, write_json};
 
 /// The record of a recipe run, `OUT/recipe.json`.
 pub const RECIPE_FILE: &str = "recipe.json";
@@ -274,13 +274,6 @@ fn read_datagen(path: &Path) -> Result<DatagenConfig, DaggerError> {
     DatagenConfig::read(path).map_err(|e| err_config(path, e))
 }
 
-fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), DaggerError> {
-    let mut json = serde_json::to_vec_pretty(value).expect("a record serialises");
-    json.push(b'\n');
-    rpf_core::fsio::atomic_write(path, &json)?;
-    Ok(())
-}
-
 /// A recipe run in `out`: its config and what each part takes.
 struct Recipe<'a> {
     cfg: &'a RecipeConfig,
@@ -346,10 +339,7 @@ impl Recipe<'_> {
         let mut o: Vec<String> = model_overrides.to_vec();
         o.extend(phase.model.iter().cloned());
         o.extend(phase.set.iter().cloned());
-        o.push(format!(
-            "model.variant={}",
-            quoted(Path::new(self.variant.name()))
-        ));
+        o.push(format!("model.variant=\"{}\"", self.variant.name()));
         o.push(format!("data.manifest={}", quoted(data)));
         o.push(format!("steps={}", phase.steps.max(1)));
         let seed = self.base.seed + 1000 * index as u64 + u64::from(round);
@@ -376,7 +366,7 @@ impl Recipe<'_> {
         model: &Path,
         on_event: &mut dyn FnMut(RecipeEvent<'_>),
     ) -> Result<Candidate, DaggerError> {
-        let eval_err = |e: rpf_eval::EvalError| DaggerError::Select {
+        let eval_err = |e: rpf_eval::EvalError| DaggerError::Model {
             model: model.to_path_buf(),
             source: Box::new(e),
         };
@@ -449,8 +439,7 @@ impl Recipe<'_> {
         Ok(c)
     }
 
-    /// The estimated seconds of phase `i` (0-based) when the data holds
-    /// `data_episodes`.
+    /// The estimated seconds of `phase` when the data holds `data_episodes`.
     fn estimate_s(&self, phase: &PhaseConfig, data_episodes: u64) -> f64 {
         let batch = phase
             .set
@@ -520,6 +509,16 @@ enum Start {
 /// The train runs' model directory of a run.
 fn model_of(run: &Path) -> PathBuf {
     run.join("model")
+}
+
+/// How much longer the phases run in this process took than estimated
+/// (1 before any has).
+fn correction(measured: f64, estimated: f64) -> f64 {
+    if estimated > 0.0 {
+        measured / estimated
+    } else {
+        1.0
+    }
 }
 
 /// Copy the chosen model into `OUT/model`.
@@ -755,27 +754,22 @@ pub fn run(
         let t = Instant::now();
         let carried_s = carried(index);
         let episodes_now: u64 = state.parts.iter().map(|p| p.rows()).sum();
-        let correction = if estimated > 0.0 {
-            measured / estimated
-        } else {
-            1.0
-        };
         on_event(RecipeEvent::Phase {
             index,
             total,
             phase,
-            left_s: correction * recipe.left_s(i, episodes_now),
+            left_s: correction(measured, estimated) * recipe.left_s(i, episodes_now),
         });
         let done = run_phase(&recipe, index, phase, &mut state, stop, on_event)?;
         let Some(mut record) = done else {
             return stopped(report, index, t, carried_s);
         };
         let took = t.elapsed().as_secs_f64();
-        let fresh = previous
+        let earlier = previous
             .as_ref()
             .and_then(|p| p.phases.get(i))
             .filter(|r| r.name == record.name);
-        record.wall_s = match fresh {
+        record.wall_s = match earlier {
             // Finished in an earlier session: its time then.
             Some(r) => r.wall_s,
             None => {
@@ -785,13 +779,8 @@ pub fn run(
             }
         };
         report.wall_s += record.wall_s;
-        let correction = if estimated > 0.0 {
-            measured / estimated
-        } else {
-            1.0
-        };
         let left = if index < total {
-            correction * recipe.left_s(index, record.data_episodes)
+            correction(measured, estimated) * recipe.left_s(index, record.data_episodes)
         } else {
             0.0
         };
@@ -1016,7 +1005,7 @@ fn cache(
     stop: &dyn Stop,
     on_event: &mut dyn FnMut(RecipeEvent<'_>),
 ) -> Result<Option<CacheRecord>, DaggerError> {
-    let model_err = |e: rpf_model::ModelError| DaggerError::Select {
+    let model_err = |e: rpf_model::ModelError| DaggerError::Model {
         model: model.to_path_buf(),
         source: Box::new(e),
     };
