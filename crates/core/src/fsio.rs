@@ -52,8 +52,9 @@ fn io_err<'a>(op: &'static str, path: &'a Path) -> impl FnOnce(io::Error) -> FsE
 }
 
 /// A temporary path beside `path` (whose file name is `name`), unique to
-/// this process and call.
-fn temp_path(path: &Path, name: &std::ffi::OsStr) -> PathBuf {
+/// this process and call: concurrent writers, threads included, never
+/// share one.
+pub fn temp_path(path: &Path, name: &std::ffi::OsStr) -> PathBuf {
     use std::sync::atomic::{AtomicU64, Ordering};
     static COUNTER: AtomicU64 = AtomicU64::new(0);
     let n = COUNTER.fetch_add(1, Ordering::Relaxed);

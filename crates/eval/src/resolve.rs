@@ -66,7 +66,15 @@ pub fn resolve_scene(
     if hash != entry.hash {
         return Err(mismatch(hash.to_hex()));
     }
-    files.write_to(&dir)?;
+    if !files.write_new_to(&dir)? {
+        // Another writer (a thread of this process, or another process)
+        // placed the scene first: check what it placed.
+        let scene = load_scene(&dir)?;
+        if scene.content_hash != entry.hash {
+            return Err(mismatch(scene.content_hash.to_hex()));
+        }
+        return Ok(scene);
+    }
     let mut scene = format::load_from(&files)?;
     scene.dir = Some(dir);
     Ok(scene)

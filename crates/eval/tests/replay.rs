@@ -144,6 +144,45 @@ fn aggregates_match_the_episode_records() {
 }
 
 #[test]
+fn threads_regenerating_the_same_scenes_at_once_all_get_them_whole() {
+    // Evaluations running side by side (training's validation in parallel
+    // test threads, several runs on one scenes directory) may all find a
+    // scene missing and regenerate it at the same moment.
+    let t = tempfile::tempdir().unwrap();
+    let m = EvalManifest::read(&tiny_path()).unwrap();
+    let hashes: Vec<Vec<rpf_core::ContentHash>> = std::thread::scope(|s| {
+        let workers: Vec<_> = (0..8)
+            .map(|_| {
+                s.spawn(|| {
+                    m.scenes
+                        .iter()
+                        .map(|e| {
+                            resolve::resolve_scene(e, t.path(), &tiny_path())
+                                .unwrap()
+                                .content_hash
+                        })
+                        .collect()
+                })
+            })
+            .collect();
+        workers.into_iter().map(|w| w.join().unwrap()).collect()
+    });
+    let expected: Vec<_> = m.scenes.iter().map(|e| e.hash).collect();
+    assert!(hashes.iter().all(|h| *h == expected));
+    // Each scene is on disk once, whole, and nothing temporary is left.
+    for e in &m.scenes {
+        let dir = t.path().join(e.split.as_str()).join(&e.id);
+        assert_eq!(rpf_scenes::load_scene(&dir).unwrap().content_hash, e.hash);
+        let left: Vec<_> = std::fs::read_dir(dir.parent().unwrap())
+            .unwrap()
+            .map(|d| d.unwrap().file_name().to_string_lossy().into_owned())
+            .filter(|n| n.starts_with('.'))
+            .collect();
+        assert!(left.is_empty(), "left behind: {left:?}");
+    }
+}
+
+#[test]
 fn tampered_manifests_and_scenes_are_refused() {
     let t = tempfile::tempdir().unwrap();
     let mut m = EvalManifest::read(&tiny_path()).unwrap();

@@ -186,7 +186,7 @@ pub fn replace_dir(
     complete: &str,
     fill: impl FnOnce(&Path) -> Result<(), TrainError>,
 ) -> Result<(), TrainError> {
-    let tmp = parent.join(format!(".{name}.tmp-{}", std::process::id()));
+    let tmp = rpf_core::fsio::temp_path(&parent.join(name), name.as_ref());
     remove_dir(&tmp)?;
     fs::create_dir_all(&tmp).map_err(io_err("creating directory", &tmp))?;
     fill(&tmp)?;
