@@ -805,32 +805,28 @@ fn evaluate(
     paths.map(|(json, _)| json).map_err(runtime)
 }
 
-/// The directory of generated house `id` (`train-0003`, `test-large-0002`)
-/// under `scenes_root`, generating it there when it is absent (a directory
-/// the generator did not make is never overwritten).
+/// The directory of generated house `id` (`train-0003`, `test-large-0002`,
+/// `val-painted-0001`) under `scenes_root`, generating it there when it is
+/// absent (a directory the generator did not make is never overwritten).
 #[pyfunction]
 fn generated_house(py: Python<'_>, id: &str, scenes_root: PathBuf) -> PyResult<PathBuf> {
-    use rpf_scenes::house::{self, HouseSize};
-    let bad = || {
+    use rpf_scenes::house;
+    let (split, index, size, style) = house::parse_house_id(id).ok_or_else(|| {
         value(format!(
-            "{id:?} is not a generated house id (like train-0003 or test-large-0002)"
+            "{id:?} is not a generated house id (like train-0003, test-large-0002 or val-painted-0001)"
         ))
-    };
-    let (split, rest) = id.split_once('-').ok_or_else(bad)?;
-    let split: rpf_scenes::Split = split.parse().map_err(|_| bad())?;
-    let (size, index) = match rest.strip_prefix("large-") {
-        Some(i) => (HouseSize::Large, i),
-        None => (HouseSize::Standard, rest),
-    };
-    let index: u32 = index.parse().map_err(|_| bad())?;
-    if house::house_id_sized(split, index, size) != id {
-        return Err(bad());
-    }
+    })?;
     py.allow_threads(|| {
-        house::generate_split_sized(&scenes_root, split, size, index..index + 1, &|| {})
+        house::generate_split_styled(&scenes_root, split, size, style, index..index + 1, &|| {})
     })
     .map_err(value)?;
-    Ok(house::house_dir_sized(&scenes_root, split, index, size))
+    Ok(house::house_dir_styled(
+        &scenes_root,
+        split,
+        index,
+        size,
+        style,
+    ))
 }
 
 /// The episodes of a dataset manifest, shard by shard (each checked

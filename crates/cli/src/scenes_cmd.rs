@@ -30,6 +30,10 @@ enum ScenesCommand {
         /// Size class: standard (3-8 rooms) or large (8-12 rooms).
         #[arg(long, default_value = "standard", value_parser = parse_size)]
         size: house::HouseSize,
+        /// Style: textured, painted (flat neutral paint, halls, narrow doors)
+        /// or open (open-plan flats in cool flat colours).
+        #[arg(long, default_value = "textured")]
+        style: house::HouseStyle,
         /// Root directory of generated scenes.
         #[arg(long, default_value = "datasets/scenes")]
         out: PathBuf,
@@ -153,6 +157,7 @@ pub fn run(args: ScenesArgs) -> Result<()> {
             count,
             start,
             size,
+            style,
             out,
         } => {
             let Some(end) = start.checked_add(count) else {
@@ -160,9 +165,9 @@ pub fn run(args: ScenesArgs) -> Result<()> {
             };
             let bar = progress_bar(u64::from(count), &format!("houses ({split})"));
             let outcomes =
-                house::generate_split_sized(&out, split, size, start..end, &|| bar.inc(1))
+                house::generate_split_styled(&out, split, size, style, start..end, &|| bar.inc(1))
                     .with_context(|| {
-                        format!("generating {split} houses under {}", out.display())
+                        format!("generating {split} {style} houses under {}", out.display())
                     })?;
             bar.finish_and_clear();
             let written = outcomes
@@ -188,6 +193,20 @@ pub fn run(args: ScenesArgs) -> Result<()> {
             );
             println!("triangles:    {}", s.triangles.len());
             println!("textures:     {}", s.textures.len());
+            if let Some(g) = &s.meta.generator {
+                println!(
+                    "generator:    {} version {}, seed {}, {:?} size, {} style",
+                    g.name, g.version, g.seed, g.size, g.style
+                );
+            }
+            let l = &s.meta.lighting;
+            println!(
+                "lighting:     ambient {}, diffuse {}, towards {:?}{}",
+                l.ambient,
+                l.diffuse,
+                l.direction,
+                if l.is_default() { " (default)" } else { "" }
+            );
             println!(
                 "bounds:       [{:.2}, {:.2}] x [{:.2}, {:.2}] m",
                 s.bounds.min[0], s.bounds.max[0], s.bounds.min[1], s.bounds.max[1]

@@ -4,6 +4,7 @@ use std::path::{Path, PathBuf};
 
 use rpf_core::ContentHash;
 use rpf_scenes::Split;
+use rpf_scenes::house::{self, HouseStyle};
 use rpf_scenes::render::Camera;
 use rpf_sim::episode::ClearanceBucket;
 use serde::{Deserialize, Serialize};
@@ -66,8 +67,13 @@ pub struct DatagenConfig {
     pub scenes: PathBuf,
     /// Split of the houses.
     pub split: Split,
-    /// Houses `0..houses` of the split.
+    /// Houses `0..houses` of the split, of every style in `styles`.
     pub houses: u32,
+    /// House styles, `houses` houses of each, in this order (house `h` of
+    /// the config is house `h % houses` of style `styles[h / houses]`).
+    /// Omitted: textured houses only.
+    #[serde(default = "default_styles", skip_serializing_if = "is_textured_only")]
+    pub styles: Vec<HouseStyle>,
     /// Shards per house.
     pub shards_per_house: u32,
     /// Episodes per shard.
@@ -85,6 +91,14 @@ pub struct DatagenConfig {
 
 fn default_scenes() -> PathBuf {
     PathBuf::from("datasets/scenes")
+}
+
+fn default_styles() -> Vec<HouseStyle> {
+    vec![HouseStyle::Textured]
+}
+
+fn is_textured_only(s: &[HouseStyle]) -> bool {
+    s == [HouseStyle::Textured]
 }
 
 fn default_row_group() -> u32 {
@@ -149,6 +163,14 @@ impl DatagenConfig {
         }
         if self.houses == 0 || self.shards_per_house == 0 || self.episodes_per_shard == 0 {
             return Err("houses, shards_per_house and episodes_per_shard must be positive".into());
+        }
+        if self.styles.is_empty() {
+            return Err("styles must name at least one house style".into());
+        }
+        for (i, s) in self.styles.iter().enumerate() {
+            if self.styles[..i].contains(s) {
+                return Err(format!("styles lists {s} twice"));
+            }
         }
         if self.row_group_episodes == 0 {
             return Err("row_group_episodes must be positive".into());
@@ -223,8 +245,30 @@ impl DatagenConfig {
             .expect("a datagen config serialises to JSON: no maps, and its one path is not written")
     }
 
+    /// Number of houses, all styles together.
+    pub fn total_houses(&self) -> u32 {
+        self.houses * self.styles.len() as u32
+    }
+
+    /// Style and index in its split of house `h` of the config.
+    pub fn house(&self, h: u32) -> (HouseStyle, u32) {
+        (self.styles[(h / self.houses) as usize], h % self.houses)
+    }
+
+    /// Directory of house `h` of the config under `scenes`.
+    pub fn house_dir(&self, h: u32) -> PathBuf {
+        let (style, i) = self.house(h);
+        house::house_dir_styled(
+            &self.scenes,
+            self.split,
+            i,
+            house::HouseSize::Standard,
+            style,
+        )
+    }
+
     /// Number of shards.
     pub fn shard_count(&self) -> u32 {
-        self.houses * self.shards_per_house
+        self.total_houses() * self.shards_per_house
     }
 }

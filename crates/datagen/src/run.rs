@@ -71,7 +71,7 @@ impl RunOptions {
 pub struct ShardPlan {
     /// Shard index.
     pub index: u32,
-    /// House index in the split.
+    /// House index in the config ([`DatagenConfig::house`]).
     pub house: u32,
     /// The house.
     pub scene: SceneRef,
@@ -114,9 +114,11 @@ pub fn shard_key(
 /// Directory of house `i`, generating the house there if it is missing.
 /// A house that exists is used as it is (its content hash then decides).
 fn ensure_house(cfg: &DatagenConfig, i: u32) -> Result<PathBuf, DatagenError> {
-    let dir = house::house_dir(&cfg.scenes, cfg.split, i);
+    let dir = cfg.house_dir(i);
     if !dir.is_dir() {
-        house::generate_split(&cfg.scenes, cfg.split, i..i + 1, &|| {})?;
+        let (style, k) = cfg.house(i);
+        let size = house::HouseSize::Standard;
+        house::generate_split_styled(&cfg.scenes, cfg.split, size, style, k..k + 1, &|| {})?;
     }
     Ok(dir)
 }
@@ -127,7 +129,7 @@ pub fn plan(
     cfg: &DatagenConfig,
     behaviour: &Behaviour<'_>,
 ) -> Result<Vec<ShardPlan>, DatagenError> {
-    let scenes: Vec<SceneRef> = (0..cfg.houses)
+    let scenes: Vec<SceneRef> = (0..cfg.total_houses())
         .into_par_iter()
         .map(|i| {
             let dir = ensure_house(cfg, i)?;
@@ -224,7 +226,7 @@ fn build_shard(
             id: p.scene.id.clone(),
             expected: p.scene.hash,
             found: house.scene.content_hash,
-            path: house::house_dir(&cfg.scenes, cfg.split, p.house),
+            path: cfg.house_dir(p.house),
         });
     }
     let records: Vec<_> = (0..cfg.episodes_per_shard)
@@ -343,7 +345,7 @@ pub fn run(
         }
     }
     for (h, shards) in todo {
-        let scene_dir = house::house_dir(&cfg.scenes, cfg.split, h);
+        let scene_dir = cfg.house_dir(h);
         let scene = rpf_scenes::load_scene(&scene_dir)?;
         let rs = cfg.episodes.exec_rs.clone();
         let worlds = HouseWorlds::new(scene, &rs);

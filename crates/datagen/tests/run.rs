@@ -279,6 +279,61 @@ fn shards_made_by_separate_jobs_gather_into_the_full_manifest() {
 }
 
 #[test]
+fn styles_add_their_own_houses_and_textured_only_keeps_the_old_shards() {
+    use rpf_scenes::house::HouseStyle;
+    let t = tempfile::tempdir().unwrap();
+    let o = opts(t.path());
+    let plain = tiny(t.path());
+    make(&plain, &o);
+    let before = shard_files(&o, &plain);
+    let mut styled = tiny(t.path());
+    styled.styles = vec![HouseStyle::Textured, HouseStyle::Painted];
+    assert_eq!(styled.total_houses(), 4);
+    assert_eq!(styled.shard_count(), 2 * plain.shard_count());
+    make(&styled, &o);
+    // The textured houses' shards are the same files: same houses, same keys.
+    let after = shard_files(&o, &styled);
+    assert_eq!(after.len(), 2 * before.len());
+    assert!(before.iter().all(|f| after.contains(f)));
+    let m = DatasetManifest::read(&o.manifest_path(&styled)).unwrap();
+    let ids: Vec<String> = m.shards.iter().map(|s| s.scenes[0].id.clone()).collect();
+    assert_eq!(
+        ids,
+        [
+            "train-0000",
+            "train-0001",
+            "train-painted-0000",
+            "train-painted-0001"
+        ]
+    );
+    assert!(
+        t.path()
+            .join("scenes/train/train-painted-0001/scene.toml")
+            .is_file()
+    );
+    // A config without styles writes none; a style listed twice is refused.
+    let text = toml::to_string(&plain).unwrap();
+    assert!(!text.contains("styles"), "{text}");
+    let src = fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/datagen/tiny.toml"),
+    )
+    .unwrap();
+    let p = Path::new("configs/datagen/twice.toml");
+    let twice = src.replace(
+        "houses = 2",
+        "houses = 2\nstyles = [\"painted\", \"painted\"]",
+    );
+    let e = DatagenConfig::parse(&twice, p).unwrap_err().to_string();
+    assert!(
+        e.contains("painted twice") && e.contains("twice.toml"),
+        "{e}"
+    );
+    let unknown = src.replace("houses = 2", "houses = 2\nstyles = [\"baroque\"]");
+    let e = DatagenConfig::parse(&unknown, p).unwrap_err().to_string();
+    assert!(e.contains("baroque"), "{e}");
+}
+
+#[test]
 fn bad_configs_are_refused_with_the_file_name() {
     let p = Path::new("configs/datagen/broken.toml");
     let text = fs::read_to_string(

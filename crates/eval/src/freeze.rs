@@ -10,7 +10,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use rpf_core::Stream;
-use rpf_scenes::house::{self, HouseSize};
+use rpf_scenes::house::{self, HouseSize, HouseStyle};
 use rpf_scenes::{Camera, Scene, Split, format};
 use rpf_sim::episode::{ClearanceBucket, EpisodeConfig, Sampler, Task, default_steps};
 use rpf_sim::world::World;
@@ -44,6 +44,11 @@ pub enum SuiteChoice {
     ObstacleFollow,
     /// Longer paths on large houses.
     LengthFollow,
+    /// The base table in open-plan flats, a style kept out of training,
+    /// following.
+    OpenFollow,
+    /// The same, homing.
+    OpenHome,
     /// Execution in changed worlds.
     WorldChange,
 }
@@ -60,6 +65,8 @@ impl SuiteChoice {
             SuiteChoice::NoiseHome => "noise-home",
             SuiteChoice::ObstacleFollow => "obstacle-follow",
             SuiteChoice::LengthFollow => "length-follow",
+            SuiteChoice::OpenFollow => "open-follow",
+            SuiteChoice::OpenHome => "open-home",
             SuiteChoice::WorldChange => "world-change",
         };
         suites().into_iter().filter(|s| s.name == name).collect()
@@ -83,6 +90,8 @@ pub struct SuiteSpec {
     pub houses: u32,
     /// Size class of the houses.
     pub size: HouseSize,
+    /// Style of the houses.
+    pub style: HouseStyle,
 }
 
 fn sweep(task: Task, axis: Axis, values: &[f64]) -> Vec<(Task, Axis, f64)> {
@@ -105,6 +114,7 @@ pub fn suites() -> Vec<SuiteSpec> {
             split: Split::Test,
             houses: 2,
             size: HouseSize::Standard,
+            style: HouseStyle::Textured,
         },
         SuiteSpec {
             name: "base-follow",
@@ -114,6 +124,7 @@ pub fn suites() -> Vec<SuiteSpec> {
             split: Split::Test,
             houses: 10,
             size: HouseSize::Standard,
+            style: HouseStyle::Textured,
         },
         SuiteSpec {
             name: "base-home",
@@ -123,6 +134,7 @@ pub fn suites() -> Vec<SuiteSpec> {
             split: Split::Test,
             houses: 10,
             size: HouseSize::Standard,
+            style: HouseStyle::Textured,
         },
         SuiteSpec {
             name: "noise-follow",
@@ -132,6 +144,7 @@ pub fn suites() -> Vec<SuiteSpec> {
             split: Split::Test,
             houses: 10,
             size: HouseSize::Standard,
+            style: HouseStyle::Textured,
         },
         SuiteSpec {
             name: "noise-home",
@@ -141,6 +154,7 @@ pub fn suites() -> Vec<SuiteSpec> {
             split: Split::Test,
             houses: 10,
             size: HouseSize::Standard,
+            style: HouseStyle::Textured,
         },
         SuiteSpec {
             name: "obstacle-follow",
@@ -150,6 +164,7 @@ pub fn suites() -> Vec<SuiteSpec> {
             split: Split::Test,
             houses: 10,
             size: HouseSize::Standard,
+            style: HouseStyle::Textured,
         },
         SuiteSpec {
             name: "length-follow",
@@ -159,6 +174,27 @@ pub fn suites() -> Vec<SuiteSpec> {
             split: Split::Test,
             houses: 8,
             size: HouseSize::Large,
+            style: HouseStyle::Textured,
+        },
+        SuiteSpec {
+            name: "open-follow",
+            description: "Base setting, following, in open-plan flats (house style `open`: flat cool paint, wide openings, halls), a style kept out of training: n = 0.2, J = 30, T = 40, references far from obstacles, unchanged world.",
+            settings: vec![(Task::Follow, Axis::Base, 0.0)],
+            episodes: 500,
+            split: Split::Test,
+            houses: 10,
+            size: HouseSize::Standard,
+            style: HouseStyle::Open,
+        },
+        SuiteSpec {
+            name: "open-home",
+            description: "Base setting, homing, in open-plan flats (house style `open`), a style kept out of training: n = 0.2, J = 30, T = 40, references far from obstacles, unchanged world.",
+            settings: vec![(Task::Home, Axis::Base, 0.0)],
+            episodes: 500,
+            split: Split::Test,
+            houses: 10,
+            size: HouseSize::Standard,
+            style: HouseStyle::Open,
         },
         SuiteSpec {
             name: "world-change",
@@ -168,6 +204,7 @@ pub fn suites() -> Vec<SuiteSpec> {
             split: Split::Test,
             houses: 10,
             size: HouseSize::Standard,
+            style: HouseStyle::Textured,
         },
     ]
 }
@@ -191,6 +228,7 @@ pub fn validation_suite(episodes: usize, houses: u32) -> SuiteSpec {
         split: Split::Val,
         houses,
         size: HouseSize::Standard,
+        style: HouseStyle::Textured,
     }
 }
 
@@ -399,10 +437,11 @@ pub fn freeze(
     scenes_root: &Path,
     camera: &Camera,
 ) -> Result<EvalManifest, EvalError> {
-    house::generate_split_sized(scenes_root, spec.split, spec.size, 0..spec.houses, &|| {})?;
+    let (split, size, style) = (spec.split, spec.size, spec.style);
+    house::generate_split_styled(scenes_root, split, size, style, 0..spec.houses, &|| {})?;
     let mut scenes: Vec<Scene> = Vec::new();
     for i in 0..spec.houses {
-        let dir = house::house_dir_sized(scenes_root, spec.split, i, spec.size);
+        let dir = house::house_dir_styled(scenes_root, split, i, size, style);
         scenes.push(rpf_scenes::load_scene(&dir)?);
     }
     let mut worlds: BTreeMap<(usize, u32), World> = BTreeMap::new();

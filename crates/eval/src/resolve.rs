@@ -61,7 +61,7 @@ pub fn resolve_scene(
             house::GENERATOR_VERSION
         )));
     }
-    let files = house::generate_house_with(&entry.id, entry.split, g.seed, g.size)?;
+    let files = house::generate_house_with(&entry.id, entry.split, g.seed, g.size, g.style)?;
     let hash = files.content_hash();
     if hash != entry.hash {
         return Err(mismatch(hash.to_hex()));

@@ -122,6 +122,7 @@ pub fn propose(dir: &Path, obj: Option<&str>, id: Option<&str>) -> Result<Propos
         removable: Vec::new(),
         floor: Vec::new(),
         spawn: None,
+        lighting: Default::default(),
         generator: None,
     };
     let raw = load_with(&files, &meta)?;

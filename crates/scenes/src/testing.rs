@@ -244,6 +244,7 @@ impl SceneBuilder {
                 removable,
                 floor: Vec::new(),
                 spawn: Some(spawn),
+                lighting: Default::default(),
                 generator: None,
             },
             content_hash,

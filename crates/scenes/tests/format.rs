@@ -140,6 +140,156 @@ fn splits_use_disjoint_seeds_and_differ() {
 }
 
 #[test]
+fn textured_houses_keep_the_hashes_the_committed_manifests_recorded() {
+    // The styles reshaped the generator's code; the textured houses every
+    // committed suite was frozen from must not have changed by one byte.
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../manifests/eval");
+    let mut checked = std::collections::BTreeSet::new();
+    for name in ["val-base.json", "base-follow.json", "length-follow.json"] {
+        let text = fs::read_to_string(root.join(name)).unwrap();
+        let m: serde_json::Value = serde_json::from_str(&text).unwrap();
+        // The first two scenes of each suite (both size classes).
+        for e in m["scenes"].as_array().unwrap().iter().take(2) {
+            let g = &e["generator"];
+            let size = match g["size"].as_str() {
+                None => house::HouseSize::Standard,
+                Some("large") => house::HouseSize::Large,
+                Some(other) => panic!("unknown size {other}"),
+            };
+            let split: Split = serde_json::from_value(e["split"].clone()).unwrap();
+            let id = e["id"].as_str().unwrap();
+            let files = house::generate_house_with(
+                id,
+                split,
+                g["seed"].as_u64().unwrap(),
+                size,
+                house::HouseStyle::Textured,
+            )
+            .unwrap();
+            assert_eq!(
+                files.content_hash().to_hex(),
+                e["hash"].as_str().unwrap(),
+                "{id} of {name}"
+            );
+            checked.insert(id.to_string());
+        }
+    }
+    assert!(checked.iter().any(|id| id.contains("large")), "{checked:?}");
+}
+
+#[test]
+fn every_style_is_deterministic_flat_lit_and_named_for_itself() {
+    use house::{HouseSize, HouseStyle};
+    let mut seeds = std::collections::BTreeSet::new();
+    for style in HouseStyle::ALL {
+        for split in [Split::Train, Split::Val, Split::Test] {
+            for size in [HouseSize::Standard, HouseSize::Large] {
+                assert!(seeds.insert(house::house_seed_styled(split, 7, size, style)));
+            }
+        }
+    }
+    for (id, parsed) in [
+        (
+            "train-0003",
+            Some((Split::Train, 3, HouseSize::Standard, HouseStyle::Textured)),
+        ),
+        (
+            "test-large-0002",
+            Some((Split::Test, 2, HouseSize::Large, HouseStyle::Textured)),
+        ),
+        (
+            "val-painted-0001",
+            Some((Split::Val, 1, HouseSize::Standard, HouseStyle::Painted)),
+        ),
+        (
+            "test-large-open-0010",
+            Some((Split::Test, 10, HouseSize::Large, HouseStyle::Open)),
+        ),
+        ("val-textured-0001", None),
+        ("val-open-large-0001", None),
+        ("val-1", None),
+        ("kitchen", None),
+    ] {
+        assert_eq!(house::parse_house_id(id), parsed, "{id}");
+    }
+    let textured = house::generate_house(Split::Val, 1).unwrap();
+    for style in [HouseStyle::Painted, HouseStyle::Open] {
+        let files =
+            house::generate_house_styled(Split::Val, 1, HouseSize::Standard, style).unwrap();
+        let again =
+            house::generate_house_styled(Split::Val, 1, HouseSize::Standard, style).unwrap();
+        assert!(files == again, "{style}: same seed, same bytes");
+        assert_ne!(files.content_hash(), textured.content_hash());
+        let scene = format::load_from(&files).unwrap();
+        assert_eq!(scene.meta.id, format!("val-{style}-0001"));
+        let g = scene.meta.generator.as_ref().unwrap();
+        assert_eq!(g.style, style);
+        assert_eq!(
+            g.seed,
+            house::house_seed_styled(Split::Val, 1, HouseSize::Standard, style)
+        );
+        // Flat: no texture at all; lit by a light of its own.
+        assert!(scene.textures.is_empty(), "{style} has textures");
+        assert!(scene.materials.iter().all(|m| m.texture.is_none()));
+        assert!(!scene.meta.lighting.is_default());
+        assert!(scene.meta.lighting.problem().is_none());
+        assert!(scene.objects.iter().any(|o| o.name.ends_with("_skirting")));
+        assert!(scene.objects.iter().any(|o| o.removable));
+        // The sidecar names the style, so that a fresh clone regenerates it.
+        let sidecar = String::from_utf8(files.files[SIDECAR].clone()).unwrap();
+        assert!(
+            sidecar.contains(&format!("style = \"{style}\"")),
+            "{sidecar}"
+        );
+        assert!(sidecar.contains("[lighting]"), "{sidecar}");
+        let again = house::generate_house_with(&scene.meta.id, Split::Val, g.seed, g.size, g.style)
+            .unwrap();
+        assert_eq!(again.content_hash(), files.content_hash());
+    }
+}
+
+#[test]
+fn a_sidecar_light_that_cannot_be_rendered_is_refused() {
+    let t = tempfile::tempdir().unwrap();
+    common::write_room(t.path());
+    let sidecar = t.path().join(SIDECAR);
+    let text = fs::read_to_string(&sidecar).unwrap();
+    let with_light = |body: &str| format!("{text}\n[lighting]\n{body}\n");
+    fs::write(
+        &sidecar,
+        with_light("ambient = 0.3\ndiffuse = 0.6\ndirection = [0.0, 0.0, 1.0]"),
+    )
+    .unwrap();
+    assert_eq!(
+        load_scene(t.path()).unwrap().meta.lighting.direction,
+        [0.0, 0.0, 1.0]
+    );
+    for (body, says) in [
+        (
+            "ambient = 0.3\ndiffuse = 0.9\ndirection = [0.0, 0.0, 1.0]",
+            "ambient + diffuse <= 1",
+        ),
+        (
+            "ambient = -0.1\ndiffuse = 0.9\ndirection = [0.0, 0.0, 1.0]",
+            "ambient >= 0",
+        ),
+        (
+            "ambient = 0.3\ndiffuse = 0.6\ndirection = [0.0, 0.0, 0.0]",
+            "must not be zero",
+        ),
+        (
+            "ambient = 0.3\ndiffuse = 0.6\ndirection = [0.0, 0.0, 1.0]\ncolour = 1",
+            "unknown field",
+        ),
+        ("ambient = 0.3\ndiffuse = 0.6", "direction"),
+    ] {
+        fs::write(&sidecar, with_light(body)).unwrap();
+        let e = load_err(t.path());
+        assert!(e.contains(says) && e.contains(SIDECAR), "{body}: {e}");
+    }
+}
+
+#[test]
 fn content_hash_is_stable_and_sensitive() {
     let t = tempfile::tempdir().unwrap();
     let root = t.path();

@@ -172,6 +172,39 @@ fn wall_ahead_gives_its_distance_and_colour() {
 }
 
 #[test]
+fn a_scenes_own_light_shades_it_and_the_default_light_is_the_fixed_one() {
+    use rpf_scenes::format::Lighting;
+    use rpf_scenes::render::Shading;
+    let mut b = SceneBuilder::new("wall");
+    let red = b.flat_material("red", [1.0, 0.0, 0.0]);
+    wall_x(&mut b, 2.0, red);
+    let mut scene = b.build(spawn());
+    let cam = camera(16, 0.0);
+    let pose = Pose::new(0.0, 0.0, 0.0);
+    let default = render(&scene, pose, &cam);
+    // The wall faces -x: a light from -x lights it fully, one from +x
+    // leaves it the ambient term.
+    for (direction, ambient, diffuse) in [([-1.0, 0.0, 0.0], 0.2, 0.8), ([1.0, 0.0, 0.0], 0.3, 0.6)]
+    {
+        scene.meta.lighting = Lighting {
+            ambient,
+            diffuse,
+            direction,
+        };
+        let lit = render(&scene, pose, &cam);
+        let facing = direction[0] < 0.0;
+        let s = if facing { ambient + diffuse } else { ambient };
+        let want = apply_shade(255, (s as f32 * 256.0 + 0.5) as u32);
+        assert_eq!(lit.pixel(8, 8), [want, 0, 0], "light from {direction:?}");
+        assert_ne!(lit.rgb, default.rgb);
+        assert_eq!(lit.depth, default.depth);
+    }
+    scene.meta.lighting = Lighting::default();
+    assert_eq!(render(&scene, pose, &cam).rgb, default.rgb);
+    assert_eq!(Shading::of(&Lighting::default()), Shading::DEFAULT);
+}
+
+#[test]
 fn tilted_camera_sees_floor_and_wall_at_analytic_depth() {
     for (wall, theta) in [(3.0f32, 0.0f64), (6.0, 0.0), (3.0, 0.5), (40.0, -0.3)] {
         let mut b = SceneBuilder::new("room");

@@ -22,6 +22,6 @@ pub use geometry::MIN_TRIANGLE_AREA;
 pub use hash::{content_hash, object_u};
 pub use load::{load_from, load_scene};
 pub use sidecar::{
-    FORMAT_VERSION, GeneratorInfo, HouseSize, SIDECAR, SceneMeta, SpawnRegion, Split, Units,
-    UpAxis, glob_match, read_meta,
+    FORMAT_VERSION, GeneratorInfo, HouseSize, HouseStyle, Lighting, SIDECAR, SceneMeta,
+    SpawnRegion, Split, Units, UpAxis, glob_match, read_meta,
 };

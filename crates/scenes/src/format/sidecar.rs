@@ -134,6 +134,115 @@ impl HouseSize {
     }
 }
 
+/// The look of a generated house ([`crate::house`]): the generator's
+/// families of surfaces, palettes, layouts, furniture density and light.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum HouseStyle {
+    /// Textured walls, floors and furniture in varied colours, rooms of
+    /// 11-22 m^2, 1.0-1.35 m doors, the renderer's default light.
+    #[default]
+    Textured,
+    /// As real home-design exports are: flat painted walls, floors and
+    /// furniture in warm neutral palettes (whites, beiges, greys, wood
+    /// tones), skirting and window frames as plain geometry, rooms of
+    /// 6-30 m^2, 0.8-0.95 m doors, halls and corridors, dense furniture,
+    /// and each house's own light.
+    Painted,
+    /// Open-plan flats, kept out of training to validate on a style no
+    /// model has seen: flat cool palettes (greys, whites, one accent
+    /// colour per room, dark floors), wide openings in place of doors,
+    /// corridors, sparse furniture, each house's own light.
+    Open,
+}
+
+impl HouseStyle {
+    /// Every style, in the order of their seed ranges.
+    pub const ALL: [HouseStyle; 3] = [HouseStyle::Textured, HouseStyle::Painted, HouseStyle::Open];
+
+    /// Is this the default style?
+    pub fn is_textured(&self) -> bool {
+        *self == HouseStyle::Textured
+    }
+
+    /// The style's name as written in configs and sidecars.
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            HouseStyle::Textured => "textured",
+            HouseStyle::Painted => "painted",
+            HouseStyle::Open => "open",
+        }
+    }
+}
+
+impl std::str::FromStr for HouseStyle {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        HouseStyle::ALL
+            .into_iter()
+            .find(|h| h.as_str() == s)
+            .ok_or_else(|| {
+                format!("unknown house style {s:?} (expected textured, painted or open)")
+            })
+    }
+}
+
+impl std::fmt::Display for HouseStyle {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// How the renderer lights a scene (see [`crate::render`]): every face is
+/// shaded `ambient + diffuse * (1 + n . L) / 2` with `L` the unit vector
+/// towards `direction`. Omitted from a sidecar, the default is
+/// `ambient = 0.35`, `diffuse = 0.65`, `direction = [0.3, 0.5, 0.8]`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Lighting {
+    /// Shade of a face turned away from the light (0..=1).
+    pub ambient: f64,
+    /// Shade added towards the light (ambient + diffuse <= 1).
+    pub diffuse: f64,
+    /// Direction towards the light (world, z up; need not be unit length).
+    pub direction: [f64; 3],
+}
+
+impl Default for Lighting {
+    fn default() -> Self {
+        Lighting {
+            ambient: 0.35,
+            diffuse: 0.65,
+            direction: [0.3, 0.5, 0.8],
+        }
+    }
+}
+
+impl Lighting {
+    /// Is this the renderer's default light?
+    pub fn is_default(&self) -> bool {
+        *self == Lighting::default()
+    }
+
+    /// Why this light cannot be rendered, if it cannot.
+    pub fn problem(&self) -> Option<String> {
+        let [x, y, z] = self.direction;
+        let len = (x * x + y * y + z * z).sqrt();
+        if !(self.ambient.is_finite() && self.diffuse.is_finite() && len.is_finite()) {
+            Some("lighting values must be finite".into())
+        } else if self.ambient < 0.0 || self.diffuse < 0.0 || self.ambient + self.diffuse > 1.0 {
+            Some(format!(
+                "lighting needs ambient >= 0, diffuse >= 0 and ambient + diffuse <= 1 (got {} and {})",
+                self.ambient, self.diffuse
+            ))
+        } else if len < 1e-6 {
+            Some("lighting direction must not be zero".into())
+        } else {
+            None
+        }
+    }
+}
+
 /// How a procedurally generated scene was made, so that a fresh clone can
 /// regenerate it from the seed and check it against a recorded hash.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -147,6 +256,9 @@ pub struct GeneratorInfo {
     /// Size class (omitted for standard houses).
     #[serde(default, skip_serializing_if = "HouseSize::is_standard")]
     pub size: HouseSize,
+    /// Style (omitted for textured houses).
+    #[serde(default, skip_serializing_if = "HouseStyle::is_textured")]
+    pub style: HouseStyle,
 }
 
 /// The `scene.toml` sidecar.
@@ -190,6 +302,9 @@ pub struct SceneMeta {
     /// floor (the largest component of it).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub spawn: Option<SpawnRegion>,
+    /// How the renderer lights the scene; omitted, its default light.
+    #[serde(default, skip_serializing_if = "Lighting::is_default")]
+    pub lighting: Lighting,
     /// Set for procedurally generated scenes.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub generator: Option<GeneratorInfo>,
@@ -278,6 +393,9 @@ pub fn read_meta(src: &SceneFiles) -> Result<SceneMeta, SceneError> {
                 s.min, s.max
             )));
         }
+    }
+    if let Some(problem) = meta.lighting.problem() {
+        return Err(bad(problem));
     }
     for (key, list) in [("removable", &meta.removable), ("floor", &meta.floor)] {
         let mut seen = BTreeSet::new();

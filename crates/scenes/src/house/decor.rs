@@ -20,20 +20,23 @@ struct Spot {
     s: f32,
 }
 
-/// Pictures and windows of every room, 1-3 per room where free wall allows.
+/// Pictures and windows of every room, 1-3 per room where free wall allows;
+/// with `flat` (the flat-painted styles) 0-2, drawn as plain geometry: a
+/// framed pane for a window, a canvas of one or two colours for a picture.
 pub(super) fn pictures_and_windows(
     b: &mut ObjBuilder,
     tex: &mut Textures,
     pal: &Palette,
     layout: &Layout,
     items: &[Item],
+    flat: bool,
     rng: &mut Stream,
 ) {
     let mut pictures = 0usize;
     let mut windows = 0usize;
     for i in 0..layout.rooms.len() {
         let sides = layout.sides(i);
-        let want = 1 + rng.index(3);
+        let want = if flat { rng.index(3) } else { 1 + rng.index(3) };
         let mut placed = 0;
         for _ in 0..12 {
             if placed >= want {
@@ -45,11 +48,19 @@ pub(super) fn pictures_and_windows(
             };
             if spot.window {
                 b.object(&format!("window_{windows:02}"));
-                window(b, tex, rng, side, &spot, windows);
+                if flat {
+                    plain_window(b, pal, side, &spot, windows);
+                } else {
+                    window(b, tex, rng, side, &spot, windows);
+                }
                 windows += 1;
             } else {
                 b.object(&format!("picture_{pictures:02}"));
-                picture(b, tex, pal, rng, side, &spot, pictures);
+                if flat {
+                    plain_picture(b, pal, rng, side, &spot, pictures);
+                } else {
+                    picture(b, tex, pal, rng, side, &spot, pictures);
+                }
                 pictures += 1;
             }
             placed += 1;
@@ -146,9 +157,16 @@ fn picture(
     k: usize,
 ) {
     let (o, eu) = corner_and_width(side, spot);
-    let (w, h, z0) = (spot.w, spot.h, spot.z0);
+    let (w, h) = (spot.w, spot.h);
     let m = tex.add(b, "picture", k, &textures::picture(rng));
     b.quad(m, o, eu, [0.0, 0.0, h], [0.0, 0.0], [w, h]);
+    frame_edges(b, pal, side, spot);
+}
+
+/// The top and right edges of a picture's frame, which give it some depth.
+fn frame_edges(b: &mut ObjBuilder, pal: &Palette, side: &Side, spot: &Spot) {
+    let (_, eu) = corner_and_width(side, spot);
+    let (w, h, z0) = (spot.w, spot.h, spot.z0);
     let n = side.normal();
     let p = side.at(spot.s - w / 2.0);
     let back = [p[0], p[1], z0];
@@ -170,4 +188,62 @@ fn picture(
         [0.0, 0.0],
         [1.0, 1.0],
     );
+}
+
+/// Window number `k` of a flat-painted house: a pale pane inside a frame
+/// in the palette's first plain colour, a mullion across the middle.
+fn plain_window(b: &mut ObjBuilder, pal: &Palette, side: &Side, spot: &Spot, k: usize) {
+    let (o, eu) = corner_and_width(side, spot);
+    let (w, h) = (spot.w, spot.h);
+    let glass = super::palette::plain(b, &format!("glass_{k}"), [0.72, 0.8, 0.86]);
+    let frame = pal.plain[0];
+    let f = 0.06f32;
+    let e = [eu[0] / w, eu[1] / w, 0.0];
+    let at = |s: f32, z: f32| [o[0] + e[0] * s, o[1] + e[1] * s, o[2] + z];
+    let n = side.normal();
+    // The pane a little behind the frame.
+    let back = [o[0] - n[0] * OFF * 0.5, o[1] - n[1] * OFF * 0.5, o[2]];
+    b.quad(glass, back, eu, [0.0, 0.0, h], [0.0, 0.0], [1.0, 1.0]);
+    let bar = |b: &mut ObjBuilder, s: f32, z: f32, bw: f32, bh: f32| {
+        b.quad(
+            frame,
+            at(s, z),
+            [e[0] * bw, e[1] * bw, 0.0],
+            [0.0, 0.0, bh],
+            [0.0, 0.0],
+            [1.0, 1.0],
+        );
+    };
+    bar(b, 0.0, 0.0, w, f);
+    bar(b, 0.0, h - f, w, f);
+    bar(b, 0.0, f, f, h - 2.0 * f);
+    bar(b, w - f, f, f, h - 2.0 * f);
+    bar(b, w / 2.0 - f / 2.0, f, f, h - 2.0 * f);
+}
+
+/// Picture number `k` of a flat-painted house: a canvas of one colour, or
+/// two side by side, with the frame edges of a textured picture.
+fn plain_picture(
+    b: &mut ObjBuilder,
+    pal: &Palette,
+    rng: &mut Stream,
+    side: &Side,
+    spot: &Spot,
+    k: usize,
+) {
+    let (o, eu) = corner_and_width(side, spot);
+    let h = spot.h;
+    let c0 = textures::hsv(rng.uniform(), rng.range(0.1, 0.5), rng.range(0.3, 0.9));
+    let m0 = super::palette::plain(b, &format!("canvas_{k}"), c0);
+    if rng.bernoulli(0.5) {
+        let c1 = textures::hsv(rng.uniform(), rng.range(0.1, 0.5), rng.range(0.3, 0.9));
+        let m1 = super::palette::plain(b, &format!("canvas_{k}_b"), c1);
+        let half = [eu[0] / 2.0, eu[1] / 2.0, 0.0];
+        b.quad(m0, o, half, [0.0, 0.0, h], [0.0, 0.0], [1.0, 1.0]);
+        let mid = [o[0] + half[0], o[1] + half[1], o[2]];
+        b.quad(m1, mid, half, [0.0, 0.0, h], [0.0, 0.0], [1.0, 1.0]);
+    } else {
+        b.quad(m0, o, eu, [0.0, 0.0, h], [0.0, 0.0], [1.0, 1.0]);
+    }
+    frame_edges(b, pal, side, spot);
 }

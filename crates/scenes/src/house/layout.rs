@@ -9,8 +9,38 @@ pub(crate) const WALL_T: f32 = 0.12;
 pub(crate) const WALL_H: f32 = 2.6;
 /// Door opening height (m).
 pub(crate) const DOOR_H: f32 = 2.1;
-/// Smallest room side (m, between wall centre lines).
-const MIN_SIDE: f64 = 2.6;
+
+/// The layout family of a house style: room sizes, door widths, halls and
+/// open-plan openings. [`LayoutStyle::CLASSIC`] draws exactly what the
+/// textured houses always drew; the other families draw more, never less.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct LayoutStyle {
+    /// Smallest room side (m, between wall centre lines).
+    pub min_side: f64,
+    /// Where a room is cut, as fractions of its longer side.
+    pub cut: (f64, f64),
+    /// Door width range (m).
+    pub door: (f64, f64),
+    /// Probability of a door in a wall that the spanning tree does not need.
+    pub extra_door: f64,
+    /// Probability of a hall: a corridor 1.1-1.4 m wide along the house,
+    /// rooms on both sides, doors to it placed first.
+    pub hall: f64,
+    /// Probability that a door becomes an open-plan opening 1.6-3.0 m wide.
+    pub opening: f64,
+}
+
+impl LayoutStyle {
+    /// The textured houses' layouts.
+    pub const CLASSIC: LayoutStyle = LayoutStyle {
+        min_side: 2.6,
+        cut: (0.35, 0.65),
+        door: (1.0, 1.35),
+        extra_door: 0.3,
+        hall: 0.0,
+        opening: 0.0,
+    };
+}
 
 /// What a room is used for; decides its furniture.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -21,6 +51,8 @@ pub(crate) enum RoomKind {
     Dining,
     Office,
     Storage,
+    /// A corridor (only in layouts with a hall).
+    Hall,
 }
 
 /// A rectangular room between wall centre lines.
@@ -81,6 +113,22 @@ impl Side {
     pub fn at(&self, s: f32) -> [f32; 2] {
         [self.p[0] + s * self.e[0], self.p[1] + s * self.e[1]]
     }
+
+    /// The stretches `(s0, s1)` of wall between the openings.
+    pub fn spans(&self) -> Vec<(f32, f32)> {
+        let mut s = 0.0f32;
+        let mut out = Vec::new();
+        for &(a, c) in &self.openings {
+            if a > s + 1e-3 {
+                out.push((s, a));
+            }
+            s = s.max(c);
+        }
+        if self.len > s + 1e-3 {
+            out.push((s, self.len));
+        }
+        out
+    }
 }
 
 /// A house layout.
@@ -95,9 +143,28 @@ pub(crate) struct Layout {
 impl Layout {
     /// Random layout with `n_rooms` rooms (fewer if the rectangle cannot be
     /// split further), or None if the doors cannot connect every room.
-    pub fn random(rng: &mut Stream, n_rooms: usize, room_area: (f64, f64)) -> Option<Layout> {
-        let (width, depth) = outline(rng, n_rooms, room_area);
-        let rects = split_rects(rng, width, depth, n_rooms);
+    pub fn random(
+        rng: &mut Stream,
+        n_rooms: usize,
+        room_area: (f64, f64),
+        style: &LayoutStyle,
+    ) -> Option<Layout> {
+        let (width, depth) = outline(rng, n_rooms, room_area, style.min_side);
+        // A hall is drawn only by styles that have them, so that the
+        // classic layouts draw what they always drew.
+        let hall = if style.hall > 0.0 && rng.bernoulli(style.hall) {
+            hall_strip(rng, width, depth, style.min_side)
+        } else {
+            None
+        };
+        let rects = match hall {
+            None => split_rects(rng, vec![[0.0, 0.0, width, depth]], n_rooms, style),
+            Some((sides, strip)) => {
+                let mut r = split_rects(rng, sides.to_vec(), n_rooms.saturating_sub(1), style);
+                r.push(strip);
+                r
+            }
+        };
         let mut rooms: Vec<Room> = rects
             .iter()
             .map(|r| Room {
@@ -108,10 +175,19 @@ impl Layout {
                 kind: RoomKind::Storage,
             })
             .collect();
-        assign_kinds(rng, &mut rooms);
+        let n_plain = rooms.len() - usize::from(hall.is_some());
+        assign_kinds(rng, &mut rooms[..n_plain]);
+        if hall.is_some() {
+            rooms[n_plain].kind = RoomKind::Hall;
+        }
         let mut walls = shared_walls(&rooms);
         rng.shuffle(&mut walls);
-        let doors = place_doors(rng, rooms.len(), &walls)?;
+        if hall.is_some() {
+            // Doors to the hall first: the rooms open onto it.
+            let h = n_plain;
+            walls.sort_by_key(|w| w.a != h && w.b != h);
+        }
+        let doors = place_doors(rng, rooms.len(), &walls, style)?;
         Some(Layout {
             width: width as f32,
             depth: depth as f32,
@@ -177,7 +253,7 @@ fn snap(v: f64) -> f64 {
 
 /// Width and depth of the house: the sum of `n_rooms` random room areas
 /// as a rectangle of random aspect ratio.
-fn outline(rng: &mut Stream, n_rooms: usize, room_area: (f64, f64)) -> (f64, f64) {
+fn outline(rng: &mut Stream, n_rooms: usize, room_area: (f64, f64), min_side: f64) -> (f64, f64) {
     let area: f64 = (0..n_rooms)
         .map(|_| rng.range(room_area.0, room_area.1))
         .sum();
@@ -188,17 +264,51 @@ fn outline(rng: &mut Stream, n_rooms: usize, room_area: (f64, f64)) -> (f64, f64
         std::mem::swap(&mut width, &mut depth);
     }
     (
-        snap(width.max(MIN_SIDE * 1.2)),
-        snap(depth.max(MIN_SIDE * 1.2)),
+        snap(width.max(min_side * 1.2)),
+        snap(depth.max(min_side * 1.2)),
     )
 }
 
-/// Split the house rectangle into up to `n_rooms` rectangles [x0, y0, x1,
-/// y1], one cut at a time.
-fn split_rects(rng: &mut Stream, width: f64, depth: f64, n_rooms: usize) -> Vec<[f64; 4]> {
-    let mut rects: Vec<[f64; 4]> = vec![[0.0, 0.0, width, depth]];
+/// A hall along the longer side of the house: the two rectangles beside it
+/// and the corridor itself, or None if the house is too narrow for rooms
+/// of `min_side` on both sides.
+fn hall_strip(
+    rng: &mut Stream,
+    width: f64,
+    depth: f64,
+    min_side: f64,
+) -> Option<([[f64; 4]; 2], [f64; 4])> {
+    let c = snap(rng.range(1.1, 1.4));
+    let along_x = width >= depth;
+    let across = if along_x { depth } else { width };
+    let room = across - c;
+    if room < 2.0 * min_side {
+        return None;
+    }
+    let a = snap(min_side + rng.uniform() * (room - 2.0 * min_side));
+    Some(if along_x {
+        (
+            [[0.0, 0.0, width, a], [0.0, a + c, width, depth]],
+            [0.0, a, width, a + c],
+        )
+    } else {
+        (
+            [[0.0, 0.0, a, depth], [a + c, 0.0, width, depth]],
+            [a, 0.0, a + c, depth],
+        )
+    })
+}
+
+/// Split rectangles [x0, y0, x1, y1] into up to `n_rooms` rectangles, one
+/// cut at a time.
+fn split_rects(
+    rng: &mut Stream,
+    mut rects: Vec<[f64; 4]>,
+    n_rooms: usize,
+    style: &LayoutStyle,
+) -> Vec<[f64; 4]> {
     while rects.len() < n_rooms {
-        if !split_largest(rng, &mut rects) {
+        if !split_largest(rng, &mut rects, style) {
             break;
         }
     }
@@ -207,7 +317,8 @@ fn split_rects(rng: &mut Stream, width: f64, depth: f64, n_rooms: usize) -> Vec<
 
 /// Split the largest splittable rectangle along its longer side; false if
 /// none can be split.
-fn split_largest(rng: &mut Stream, rects: &mut Vec<[f64; 4]>) -> bool {
+fn split_largest(rng: &mut Stream, rects: &mut Vec<[f64; 4]>, style: &LayoutStyle) -> bool {
+    let min_side = style.min_side;
     let mut order: Vec<usize> = (0..rects.len()).collect();
     order.sort_by(|&a, &b| {
         let aa = (rects[a][2] - rects[a][0]) * (rects[a][3] - rects[a][1]);
@@ -223,11 +334,11 @@ fn split_largest(rng: &mut Stream, rects: &mut Vec<[f64; 4]>) -> bool {
             w > h
         };
         let span = if along_x { w } else { h };
-        if span < 2.0 * MIN_SIDE {
+        if span < 2.0 * min_side {
             continue;
         }
-        let lo = (0.35 * span).max(MIN_SIDE);
-        let hi = (0.65 * span).min(span - MIN_SIDE);
+        let lo = (style.cut.0 * span).max(min_side);
+        let hi = (style.cut.1 * span).min(span - min_side);
         if lo > hi {
             continue;
         }
@@ -294,7 +405,12 @@ fn shared_walls(rooms: &[Room]) -> Vec<SharedWall> {
 /// joins two not yet connected groups of rooms gets one (a random spanning
 /// tree), the others with probability 0.3. None if the rooms do not end up
 /// connected.
-fn place_doors(rng: &mut Stream, n_rooms: usize, walls: &[SharedWall]) -> Option<Vec<Door>> {
+fn place_doors(
+    rng: &mut Stream,
+    n_rooms: usize,
+    walls: &[SharedWall],
+    style: &LayoutStyle,
+) -> Option<Vec<Door>> {
     let mut parent: Vec<usize> = (0..n_rooms).collect();
     fn find(p: &mut [usize], x: usize) -> usize {
         let mut r = x;
@@ -308,12 +424,16 @@ fn place_doors(rng: &mut Stream, n_rooms: usize, walls: &[SharedWall]) -> Option
     for w in walls {
         let (ri, rj) = (find(&mut parent, w.a), find(&mut parent, w.b));
         let tree = ri != rj;
-        if tree || rng.bernoulli(0.3) {
+        if tree || rng.bernoulli(style.extra_door) {
             if tree {
                 parent[ri] = rj;
             }
-            let width = rng.range(1.0, 1.35) as f32;
             let margin = WALL_T / 2.0 + 0.2;
+            let mut width = rng.range(style.door.0, style.door.1) as f32;
+            if style.opening > 0.0 && rng.bernoulli(style.opening) {
+                let room = w.hi - w.lo - 2.0 * margin;
+                width = width.max((rng.range(1.6, 3.0) as f32).min(room));
+            }
             let (a, b) = (w.lo + margin, w.hi - margin - width);
             let d0 = if b > a {
                 a + (b - a) * rng.uniform() as f32
@@ -357,5 +477,64 @@ fn assign_kinds(rng: &mut Stream, rooms: &mut [Room]) {
         } else {
             pool[(k - 1) % pool.len()]
         };
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn halls_and_door_widths_follow_the_layout_style() {
+        let style = LayoutStyle {
+            min_side: 2.2,
+            cut: (0.3, 0.7),
+            door: (0.8, 0.95),
+            extra_door: 0.0,
+            hall: 1.0,
+            opening: 0.0,
+        };
+        let mut halls = 0;
+        for seed in 0..20u64 {
+            let mut rng = Stream::derive("layout test", &[seed]);
+            let Some(l) = Layout::random(&mut rng, 6, (8.0, 20.0), &style) else {
+                continue;
+            };
+            for d in &l.doors {
+                let w = d.d1 - d.d0;
+                assert!((0.8..=0.95).contains(&w), "door {w} m");
+            }
+            let hall: Vec<&Room> = l
+                .rooms
+                .iter()
+                .filter(|r| r.kind == RoomKind::Hall)
+                .collect();
+            assert!(hall.len() <= 1);
+            if let Some(h) = hall.first() {
+                halls += 1;
+                let narrow = (h.x1 - h.x0).min(h.y1 - h.y0);
+                let long = (h.x1 - h.x0).max(h.y1 - h.y0);
+                assert!(
+                    (1.1 - 1e-4..=1.4 + 1e-4).contains(&narrow),
+                    "hall {narrow} m wide"
+                );
+                assert!(
+                    (long - l.width.max(l.depth)).abs() < 1e-4,
+                    "the hall spans the house"
+                );
+                // Every room but the hall is at least min_side on each side.
+                for r in l.rooms.iter().filter(|r| r.kind != RoomKind::Hall) {
+                    assert!((r.x1 - r.x0).min(r.y1 - r.y0) >= 2.2 - 1e-4);
+                }
+            }
+        }
+        assert!(halls >= 15, "only {halls} of 20 layouts had a hall");
+        // The classic family never draws a hall.
+        for seed in 0..20u64 {
+            let mut rng = Stream::derive("layout test", &[seed]);
+            if let Some(l) = Layout::random(&mut rng, 6, (11.0, 22.0), &LayoutStyle::CLASSIC) {
+                assert!(l.rooms.iter().all(|r| r.kind != RoomKind::Hall));
+            }
+        }
     }
 }

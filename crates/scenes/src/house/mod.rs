@@ -11,11 +11,18 @@
 //! through the scene loader and its navigation grid is checked in every
 //! world variant. Everything is drawn from one seeded stream, so a seed
 //! always gives the same bytes.
+//!
+//! A house has a [`HouseStyle`]: the textured houses above, or one of the
+//! flat-painted styles of home-design exports (one colour per surface,
+//! neutral palettes, skirting, halls, narrower doors, its own light; see
+//! [`HouseStyle`]). Styles draw from seed ranges of their own, and the
+//! textured houses' bytes do not depend on the others.
 
 mod build;
 mod decor;
 mod furniture;
 mod layout;
+mod paint;
 mod palette;
 mod shell;
 mod textures;
@@ -26,10 +33,10 @@ use std::path::Path;
 use rpf_core::Stream;
 
 use crate::error::SceneError;
-pub use crate::format::HouseSize;
 use crate::format::{
     self, GeneratorInfo, SceneFiles, SceneMeta, SpawnRegion, Split, Units, UpAxis,
 };
+pub use crate::format::{HouseSize, HouseStyle};
 use crate::nav::{NavConfig, NavGrid};
 use build::ObjBuilder;
 use furniture::{Item, Palette, Placer};
@@ -44,21 +51,32 @@ pub const GENERATOR_VERSION: u32 = 1;
 /// World variants checked for connectivity when a house is generated.
 pub const CHECKED_VARIANTS: [f64; 7] = [0.0, 0.1, 0.3, 0.5, 0.7, 0.9, 1.0];
 
-/// The seed of house `index` of a split. Seeds of different splits and
-/// sizes come from disjoint ranges: standard train, val, test, other houses
-/// use k * 2^32 + index for k = 0, 1, 2, 3; large houses k = 4, 5, 6, 7.
+/// The seed of house `index` of a split. Seeds of different splits, sizes
+/// and styles come from disjoint ranges: standard textured train, val,
+/// test, other houses use k * 2^32 + index for k = 0, 1, 2, 3; large houses
+/// k = 4, 5, 6, 7; painted houses add 8 to k, open ones 16.
 pub fn house_seed(split: Split, index: u32) -> u64 {
     house_seed_sized(split, index, HouseSize::Standard)
 }
 
 /// [`house_seed`] for a size class.
 pub fn house_seed_sized(split: Split, index: u32, size: HouseSize) -> u64 {
+    house_seed_styled(split, index, size, HouseStyle::Textured)
+}
+
+/// [`house_seed`] for a size class and style.
+pub fn house_seed_styled(split: Split, index: u32, size: HouseSize, style: HouseStyle) -> u64 {
     let base: u64 = match split {
         Split::Train => 0,
         Split::Val => 1,
         Split::Test => 2,
         Split::Other => 3,
-    } + if size == HouseSize::Large { 4 } else { 0 };
+    } + if size == HouseSize::Large { 4 } else { 0 }
+        + match style {
+            HouseStyle::Textured => 0,
+            HouseStyle::Painted => 8,
+            HouseStyle::Open => 16,
+        };
     (base << 32) | u64::from(index)
 }
 
@@ -69,10 +87,40 @@ pub fn house_id(split: Split, index: u32) -> String {
 
 /// [`house_id`] for a size class: large houses are `test-large-0003`.
 pub fn house_id_sized(split: Split, index: u32, size: HouseSize) -> String {
-    match size {
-        HouseSize::Standard => format!("{}-{index:04}", split.as_str()),
-        HouseSize::Large => format!("{}-large-{index:04}", split.as_str()),
+    house_id_styled(split, index, size, HouseStyle::Textured)
+}
+
+/// [`house_id`] for a size class and style: `train-painted-0003`,
+/// `test-large-open-0001`; textured houses name no style.
+pub fn house_id_styled(split: Split, index: u32, size: HouseSize, style: HouseStyle) -> String {
+    let mut id = split.as_str().to_string();
+    if size == HouseSize::Large {
+        id.push_str("-large");
     }
+    if style != HouseStyle::Textured {
+        id.push('-');
+        id.push_str(style.as_str());
+    }
+    format!("{id}-{index:04}")
+}
+
+/// What [`house_id_styled`] made `id` from, if it is a generated house's
+/// id (`train-0003`, `test-large-0002`, `val-painted-0001`).
+pub fn parse_house_id(id: &str) -> Option<(Split, u32, HouseSize, HouseStyle)> {
+    let (split, mut rest) = id.split_once('-')?;
+    let split: Split = split.parse().ok()?;
+    let mut size = HouseSize::Standard;
+    if let Some(r) = rest.strip_prefix("large-") {
+        size = HouseSize::Large;
+        rest = r;
+    }
+    let mut style = HouseStyle::Textured;
+    if let Some((name, r)) = rest.split_once('-') {
+        style = name.parse().ok()?;
+        rest = r;
+    }
+    let index: u32 = rest.parse().ok()?;
+    (house_id_styled(split, index, size, style) == id).then_some((split, index, size, style))
 }
 
 /// Generate house `index` of `split` in memory.
@@ -86,44 +134,72 @@ pub fn generate_house_sized(
     index: u32,
     size: HouseSize,
 ) -> Result<SceneFiles, SceneError> {
+    generate_house_styled(split, index, size, HouseStyle::Textured)
+}
+
+/// Generate house `index` of `split`, size class `size` and style `style`
+/// in memory.
+pub fn generate_house_styled(
+    split: Split,
+    index: u32,
+    size: HouseSize,
+    style: HouseStyle,
+) -> Result<SceneFiles, SceneError> {
     generate_house_with(
-        &house_id_sized(split, index, size),
+        &house_id_styled(split, index, size, style),
         split,
-        house_seed_sized(split, index, size),
+        house_seed_styled(split, index, size, style),
         size,
+        style,
     )
 }
 
-/// Generate a standard house with an explicit id and seed.
+/// Generate a standard textured house with an explicit id and seed.
 pub fn generate_house_with_seed(
     id: &str,
     split: Split,
     seed: u64,
 ) -> Result<SceneFiles, SceneError> {
-    generate_house_with(id, split, seed, HouseSize::Standard)
+    generate_house_with(id, split, seed, HouseSize::Standard, HouseStyle::Textured)
 }
 
-/// Generate a house with an explicit id, seed and size class.
+/// Generate a house with an explicit id, seed, size class and style.
 pub fn generate_house_with(
     id: &str,
     split: Split,
     seed: u64,
     size: HouseSize,
+    style: HouseStyle,
 ) -> Result<SceneFiles, SceneError> {
-    let (label, rooms_lo, rooms_hi, area) = match size {
-        HouseSize::Standard => ("rpf-house", 3, 8, (11.0, 22.0)),
-        HouseSize::Large => ("rpf-house large", 8, 12, (14.0, 24.0)),
+    let mut spec = paint::spec(style);
+    let label = match (size, style) {
+        (HouseSize::Standard, HouseStyle::Textured) => "rpf-house".to_string(),
+        (HouseSize::Large, HouseStyle::Textured) => "rpf-house large".to_string(),
+        (HouseSize::Standard, s) => format!("rpf-house {s}"),
+        (HouseSize::Large, s) => format!("rpf-house large {s}"),
     };
-    let root = Stream::derive(label, &[u64::from(GENERATOR_VERSION), seed]);
+    if size == HouseSize::Large {
+        // Long paths: more and larger rooms, in every style.
+        spec.rooms = (spec.rooms.0 + 5, spec.rooms.1 + 4);
+        spec.area = (spec.area.0 + 3.0, spec.area.1 + 2.0);
+    }
+    let root = Stream::derive(&label, &[u64::from(GENERATOR_VERSION), seed]);
     let mut last_error = String::new();
     for attempt in 0..12u64 {
         let mut rng = root.child("attempt", &[attempt]);
-        let n_rooms = rng.int_in(rooms_lo, rooms_hi) as usize;
-        let Some(layout) = Layout::random(&mut rng, n_rooms, area) else {
+        let n_rooms = rng.int_in(spec.rooms.0, spec.rooms.1) as usize;
+        let Some(layout) = Layout::random(&mut rng, n_rooms, spec.area, &spec.layout) else {
             last_error = "rooms could not all be connected by doors".into();
             continue;
         };
-        let files = assemble(id, split, seed, size, &layout, &mut rng);
+        let house = House {
+            id,
+            split,
+            seed,
+            size,
+            style,
+        };
+        let files = assemble(&house, &spec, &layout, &mut rng);
         match check_house(&files) {
             Ok(()) => return Ok(files),
             Err(e) => last_error = e,
@@ -156,27 +232,46 @@ fn check_house(files: &SceneFiles) -> Result<(), String> {
     Ok(())
 }
 
-/// The files of a house: its shell (floors, walls, ceilings, door frames),
-/// furniture, pictures and windows, textures and sidecar, drawn from `rng`
-/// in that order.
-fn assemble(
-    id: &str,
+/// What names a generated house.
+struct House<'a> {
+    id: &'a str,
     split: Split,
     seed: u64,
     size: HouseSize,
+    style: HouseStyle,
+}
+
+/// The files of a house: its shell (floors, walls, ceilings, door frames,
+/// skirting), furniture, pictures and windows, light, textures and sidecar,
+/// drawn from `rng` in that order.
+fn assemble(
+    house: &House,
+    spec: &paint::StyleSpec,
     layout: &Layout,
     rng: &mut Stream,
 ) -> SceneFiles {
     let mut b = ObjBuilder::default();
     let mut tex = Textures::default();
-    let pal = palette(&mut b, &mut tex, rng);
-    let surfaces = shell::room_surfaces(&mut b, &mut tex, layout, rng);
+    let flat = house.style != HouseStyle::Textured;
+    let (pal, surfaces) = if flat {
+        let pal = paint::palette(&mut b, house.style, rng);
+        (pal, paint::room_surfaces(&mut b, layout, house.style, rng))
+    } else {
+        let pal = palette(&mut b, &mut tex, rng);
+        (pal, shell::room_surfaces(&mut b, &mut tex, layout, rng))
+    };
     shell::rooms(&mut b, layout, &surfaces);
     shell::door_frames(&mut b, layout, &surfaces);
-    let (items, removable) = furnish(&mut b, &pal, layout, rng);
-    decor::pictures_and_windows(&mut b, &mut tex, &pal, layout, &items, rng);
-    let meta = sidecar(id, split, seed, size, layout, removable);
-    scene_files(id, &meta, &b, tex)
+    if let Some(trim) = surfaces.trim {
+        paint::skirting(&mut b, layout, trim);
+    }
+    let (items, removable) = furnish(&mut b, &pal, layout, spec.extra_furniture, rng);
+    decor::pictures_and_windows(&mut b, &mut tex, &pal, layout, &items, flat, rng);
+    let mut meta = sidecar(house, layout, removable);
+    if flat {
+        meta.lighting = paint::lighting(rng);
+    }
+    scene_files(house.id, &meta, &b, tex)
 }
 
 /// Place and build the furniture, one object per item (`<kind>_<nn>`),
@@ -186,9 +281,10 @@ fn furnish(
     b: &mut ObjBuilder,
     pal: &Palette,
     layout: &Layout,
+    extra: usize,
     rng: &mut Stream,
 ) -> (Vec<Item>, Vec<String>) {
-    let mut placer = Placer::new(layout);
+    let mut placer = Placer::new(layout, extra);
     let mut frng = rng.child("furniture", &[]);
     placer.furnish(&mut frng);
     let mut counts: BTreeMap<&str, usize> = BTreeMap::new();
@@ -207,20 +303,13 @@ fn furnish(
 }
 
 /// The sidecar of a generated house.
-fn sidecar(
-    id: &str,
-    split: Split,
-    seed: u64,
-    size: HouseSize,
-    layout: &Layout,
-    mut removable: Vec<String>,
-) -> SceneMeta {
+fn sidecar(house: &House, layout: &Layout, mut removable: Vec<String>) -> SceneMeta {
     removable.sort();
     let h = f64::from(WALL_T) / 2.0;
     SceneMeta {
         format: format::FORMAT_VERSION,
-        id: id.to_string(),
-        split,
+        id: house.id.to_string(),
+        split: house.split,
         units: Units::Metres,
         up: UpAxis::Z,
         obj: "scene.obj".into(),
@@ -232,11 +321,13 @@ fn sidecar(
             max: [f64::from(layout.width) - h, f64::from(layout.depth) - h],
         }),
         floor: Vec::new(),
+        lighting: Default::default(),
         generator: Some(GeneratorInfo {
             name: GENERATOR_NAME.into(),
             version: GENERATOR_VERSION,
-            seed,
-            size,
+            seed: house.seed,
+            size: house.size,
+            style: house.style,
         }),
     }
 }
@@ -295,8 +386,19 @@ pub fn house_dir_sized(
     index: u32,
     size: HouseSize,
 ) -> std::path::PathBuf {
+    house_dir_styled(root, split, index, size, HouseStyle::Textured)
+}
+
+/// [`house_dir`] for a size class and style.
+pub fn house_dir_styled(
+    root: &Path,
+    split: Split,
+    index: u32,
+    size: HouseSize,
+    style: HouseStyle,
+) -> std::path::PathBuf {
     root.join(split.as_str())
-        .join(house_id_sized(split, index, size))
+        .join(house_id_styled(split, index, size, style))
 }
 
 /// An error unless `dir` is absent, empty, or holds a house this generator
@@ -359,17 +461,33 @@ pub fn generate_split_sized(
     indices: std::ops::Range<u32>,
     progress: &(dyn Fn() + Sync),
 ) -> Result<Vec<GenOutcome>, SceneError> {
+    generate_split_styled(root, split, size, HouseStyle::Textured, indices, progress)
+}
+
+/// [`generate_split`] for a size class and style.
+pub fn generate_split_styled(
+    root: &Path,
+    split: Split,
+    size: HouseSize,
+    style: HouseStyle,
+    indices: std::ops::Range<u32>,
+    progress: &(dyn Fn() + Sync),
+) -> Result<Vec<GenOutcome>, SceneError> {
     use rayon::prelude::*;
     let all: Vec<u32> = indices.collect();
     all.par_iter()
         .map(|&i| {
-            let files = generate_house_sized(split, i, size)?;
+            let files = generate_house_styled(split, i, size, style)?;
             let hash = files.content_hash();
-            let dir = house_dir_sized(root, split, i, size);
-            let id = house_id_sized(split, i, size);
-            let same = dir.is_dir() && format::content_hash(&dir).ok() == Some(hash);
-            let out = if same {
+            let dir = house_dir_styled(root, split, i, size, style);
+            let id = house_id_styled(split, i, size, style);
+            let on_disk = || format::content_hash(&dir).ok() == Some(hash);
+            let out = if dir.is_dir() && on_disk() {
                 GenOutcome::Unchanged { id, hash }
+            } else if !dir.exists() && (files.write_new_to(&dir)? || on_disk()) {
+                // Placed only if absent, so that a reader of a house that
+                // another process placed meanwhile never sees it moved.
+                GenOutcome::Written { id, hash }
             } else {
                 refuse_foreign(&dir)?;
                 files.write_to(&dir)?;

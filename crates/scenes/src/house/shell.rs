@@ -15,9 +15,14 @@ const WALL_REP: f32 = 1.2;
 
 /// The floor, wall and ceiling material of every room.
 pub(super) struct RoomSurfaces {
-    floor: Vec<usize>,
-    wall: Vec<usize>,
-    ceiling: Vec<usize>,
+    pub floor: Vec<usize>,
+    pub wall: Vec<usize>,
+    pub ceiling: Vec<usize>,
+    /// Per room, one side (index into [`Layout::sides`]) painted in another
+    /// material.
+    pub accent: Vec<Option<(usize, usize)>>,
+    /// The material of door frames, when not the wall's.
+    pub trim: Option<usize>,
 }
 
 /// Draw every room's floor, wall and ceiling materials.
@@ -50,9 +55,11 @@ pub(super) fn room_surfaces(
         ));
     }
     RoomSurfaces {
+        accent: vec![None; floor_mat.len()],
         floor: floor_mat,
         wall: wall_mat,
         ceiling: ceiling_mat,
+        trim: None,
     }
 }
 
@@ -105,8 +112,12 @@ pub(super) fn rooms(b: &mut ObjBuilder, layout: &Layout, surfaces: &RoomSurfaces
             [1.0, 1.0],
         );
         b.object(&format!("room{i}_walls"));
-        for side in layout.sides(i) {
-            wall(b, &side, surfaces.wall[i]);
+        for (k, side) in layout.sides(i).iter().enumerate() {
+            let material = match surfaces.accent[i] {
+                Some((side_k, m)) if side_k == k => m,
+                _ => surfaces.wall[i],
+            };
+            wall(b, side, material);
         }
     }
 }
@@ -114,18 +125,7 @@ pub(super) fn rooms(b: &mut ObjBuilder, layout: &Layout, surfaces: &RoomSurfaces
 /// One side of a room: full-height spans between the openings, and the
 /// wall above each opening.
 fn wall(b: &mut ObjBuilder, side: &Side, material: usize) {
-    let mut s = 0.0f32;
-    let mut spans = Vec::new();
-    for &(a, c) in &side.openings {
-        if a > s + 1e-3 {
-            spans.push((s, a));
-        }
-        s = s.max(c);
-    }
-    if side.len > s + 1e-3 {
-        spans.push((s, side.len));
-    }
-    for (s0, s1) in spans {
+    for (s0, s1) in side.spans() {
         let p = side.at(s0);
         b.quad(
             material,
@@ -150,11 +150,13 @@ fn wall(b: &mut ObjBuilder, side: &Side, material: usize) {
 }
 
 /// Door frames, one object each: jambs, soffit and the floor of the
-/// opening, in the wall and floor materials of the door's first room.
+/// opening, in the trim (else the wall) and floor materials of the door's
+/// first room.
 pub(super) fn door_frames(b: &mut ObjBuilder, layout: &Layout, surfaces: &RoomSurfaces) {
     for (k, d) in layout.doors.iter().enumerate() {
         b.object(&format!("door_{k}"));
-        let (wm, fm) = (surfaces.wall[d.a], surfaces.floor[d.a]);
+        let wm = surfaces.trim.unwrap_or(surfaces.wall[d.a]);
+        let fm = surfaces.floor[d.a];
         if d.vertical {
             door_frame_vertical(b, d, wm, fm);
         } else {

@@ -21,11 +21,12 @@
 //! Every triangle is flat shaded. With `n` its unit normal (the side that
 //! faces the camera: the counter-clockwise front, or for a back face drawn
 //! because of [`SceneMeta::double_sided`](crate::format::SceneMeta) the
-//! flipped normal) and the fixed light direction
-//! `L = (0.3, 0.5, 0.8) / |(0.3, 0.5, 0.8)|` (world, z up):
+//! flipped normal) and the scene's light ([`Lighting`], in the sidecar;
+//! by default direction `L = (0.3, 0.5, 0.8) / |(0.3, 0.5, 0.8)|`, world,
+//! z up, `AMBIENT = 0.35`, `DIFFUSE = 0.65`):
 //!
 //! ```text
-//! s     = AMBIENT + DIFFUSE * (1 + n . L) / 2      AMBIENT = 0.35, DIFFUSE = 0.65
+//! s     = AMBIENT + DIFFUSE * (1 + n . L) / 2
 //! s256  = round(256 * s)                          (see shade_factor)
 //! out_c = (albedo_c * s256 + 128) >> 8            per channel, albedo_c in 0..=255
 //! ```
@@ -33,8 +34,9 @@
 //! The albedo is the texel (see below) or the material's diffuse colour
 //! `round(255 * Kd)`; all of this happens on the sRGB-encoded values. The
 //! wrapped ("half Lambert") term gives each of the six axis directions its
-//! own brightness, so that one-colour boxes still show their shape: floor
-//! 0.94, ceiling 0.41, walls facing +y 0.84, +x 0.77, -x 0.58, -y 0.51.
+//! own brightness, so that one-colour boxes still show their shape (under
+//! the default light: floor 0.94, ceiling 0.41, walls facing +y 0.84, +x
+//! 0.77, -x 0.58, -y 0.51).
 //!
 //! # Texturing
 //!
@@ -96,6 +98,7 @@ use rpf_core::Pose;
 use serde::{Deserialize, Serialize};
 use wide::{CmpGt, CmpLt, f32x4, i32x4};
 
+use crate::format::Lighting;
 use crate::mesh::{Aabb, ObjectMask, Scene};
 use raster::{MAX_POLY, Plane, Poly, V3};
 use resolve::resolve_pow2;
@@ -119,12 +122,50 @@ const NO_TRI: u32 = u32::MAX;
 const NO_TEX: u32 = u32::MAX;
 
 /// The quantised shade factor `round(256 * s)` (0..=256) of a surface with
-/// unit normal `n` facing the camera (module docs).
+/// unit normal `n` facing the camera, under the default light (module
+/// docs).
 pub fn shade_factor(n: [f32; 3]) -> u32 {
-    let l = (LIGHT[0] * LIGHT[0] + LIGHT[1] * LIGHT[1] + LIGHT[2] * LIGHT[2]).sqrt();
-    let ndl = (n[0] * LIGHT[0] + n[1] * LIGHT[1] + n[2] * LIGHT[2]) / l;
-    let s = AMBIENT + DIFFUSE * 0.5 * (1.0 + ndl.clamp(-1.0, 1.0));
-    ((s * 256.0 + 0.5) as u32).min(256)
+    Shading::DEFAULT.factor(n)
+}
+
+/// A scene's light ([`Lighting`]) in the renderer's single precision.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Shading {
+    ambient: f32,
+    diffuse: f32,
+    light: [f32; 3],
+}
+
+impl Shading {
+    /// The default light: [`AMBIENT`], [`DIFFUSE`], [`LIGHT`].
+    pub const DEFAULT: Shading = Shading {
+        ambient: AMBIENT,
+        diffuse: DIFFUSE,
+        light: LIGHT,
+    };
+
+    /// The shading of a sidecar's light (the default one gives
+    /// [`Shading::DEFAULT`] exactly).
+    pub fn of(l: &Lighting) -> Shading {
+        if l.is_default() {
+            return Shading::DEFAULT;
+        }
+        Shading {
+            ambient: l.ambient as f32,
+            diffuse: l.diffuse as f32,
+            light: l.direction.map(|v| v as f32),
+        }
+    }
+
+    /// The quantised shade factor `round(256 * s)` (0..=256) of a surface
+    /// with unit normal `n` facing the camera (module docs).
+    pub fn factor(&self, n: [f32; 3]) -> u32 {
+        let [lx, ly, lz] = self.light;
+        let l = (lx * lx + ly * ly + lz * lz).sqrt();
+        let ndl = (n[0] * lx + n[1] * ly + n[2] * lz) / l;
+        let s = self.ambient + self.diffuse * 0.5 * (1.0 + ndl.clamp(-1.0, 1.0));
+        ((s * 256.0 + 0.5) as u32).min(256)
+    }
 }
 
 /// Apply a shade factor from [`shade_factor`] to an 8-bit albedo channel.
@@ -421,6 +462,7 @@ impl Renderer {
         let mut attrs = Vec::new();
         let mut boxes = Vec::new();
         let mut bounds = Aabb::EMPTY;
+        let shading = Shading::of(&scene.meta.lighting);
         for (_, tri) in scene.present_triangles(present) {
             let finite = tri.v.iter().flatten().all(|x| x.is_finite())
                 && tri.uv.iter().flatten().all(|x| x.is_finite());
@@ -438,8 +480,8 @@ impl Renderer {
                 .unwrap_or(NO_TEX);
             let diffuse = material.map_or([0.5; 3], |m| m.diffuse);
             let rgb = pack(diffuse.map(srgb8));
-            let sf = shade_factor(n);
-            let sb = shade_factor(scale(n, -1.0));
+            let sf = shading.factor(n);
+            let sb = shading.factor(scale(n, -1.0));
             let (front, back) = if tex == NO_TEX {
                 (shade_packed(rgb, sf), shade_packed(rgb, sb))
             } else {

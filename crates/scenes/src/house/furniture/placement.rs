@@ -75,6 +75,11 @@ fn plan(kind: RoomKind) -> &'static [(Kind, Mode, usize, usize)] {
             (Wardrobe, Wall, 0, 1),
             (Plant, Corner, 0, 1),
         ],
+        RoomKind::Hall => &[
+            (Cabinet, Wall, 0, 1),
+            (Bench, Wall, 0, 1),
+            (Plant, Corner, 0, 1),
+        ],
     }
 }
 
@@ -105,15 +110,19 @@ pub(crate) struct Placer<'a> {
     layout: &'a Layout,
     grid: FreeGrid,
     keep_out: Vec<[f32; 4]>,
+    /// Added to the largest count of every entry of a room's plan whose
+    /// count varies (furniture density: 0 for the textured houses).
+    extra: usize,
     pub items: Vec<Item>,
 }
 
 impl<'a> Placer<'a> {
-    pub fn new(layout: &'a Layout) -> Self {
+    pub fn new(layout: &'a Layout, extra: usize) -> Self {
         Self {
             layout,
             grid: FreeGrid::new(layout),
             keep_out: keep_outs(layout),
+            extra,
             items: Vec::new(),
         }
     }
@@ -170,6 +179,7 @@ impl<'a> Placer<'a> {
             let kind = self.layout.rooms[room].kind;
             let sides = self.layout.sides(room);
             for &(k, mode, lo, hi) in plan(kind) {
+                let hi = if hi > lo { hi + self.extra } else { hi };
                 let count = lo + rng.index(hi - lo + 1);
                 for _ in 0..count {
                     for _attempt in 0..25 {
