@@ -14,6 +14,7 @@ use rpf_core::ContentHash;
 use rpf_model::ModelConfig;
 use serde::{Deserialize, Serialize};
 
+use crate::augment::AugmentConfig;
 use crate::error::TrainError;
 
 mod section;
@@ -256,6 +257,10 @@ pub struct TrainConfig {
     /// phi trains with the rest, as in every run before the section).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub features: Option<FeaturesConfig>,
+    /// `[augment]`: photometric jitter, blur and noise of the training
+    /// images ([`crate::augment`]); absent: the images as recorded.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub augment: Option<AugmentConfig>,
 }
 
 /// `[features]`: phi is frozen at the weights of `model.init` and the rest
@@ -424,6 +429,17 @@ impl TrainConfig {
                 "[features] freezes phi at the weights of model.init (or model.init_phi), which is not set"
                     .into(),
             );
+        }
+        if let Some(a) = &self.augment {
+            if let Some(problem) = a.problem() {
+                return Err(problem);
+            }
+            if self.features.is_some() {
+                return Err(
+                    "[augment] changes the images phi sees, but with [features] phi's features are cached from the images as recorded: augment the phases that train phi"
+                        .into(),
+                );
+            }
         }
         self.model_config()
             .validate()

@@ -456,7 +456,9 @@ pub fn make_batch(records: &[EpisodeRecord]) -> Result<EpisodeBatch, TrainError>
     Ok(batch)
 }
 
-fn reference_key(r: &EpisodeRecord) -> ContentHash {
+/// The key that identifies an episode's reference (its images and poses):
+/// episodes with equal keys share one reference in a batch.
+pub fn reference_key(r: &EpisodeRecord) -> ContentHash {
     let mut bytes = Vec::with_capacity(r.ref_images.len() + r.ref_poses.len() * 12);
     bytes.extend_from_slice(&r.ref_images);
     for p in &r.ref_poses {

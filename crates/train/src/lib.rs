@@ -46,6 +46,7 @@
 //! never interrupted; `metrics.jsonl` and `val.jsonl` are cut back to the
 //! checkpoint's step so that they read the same too.
 
+pub mod augment;
 pub mod checkpoint;
 pub mod config;
 pub mod data;

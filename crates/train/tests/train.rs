@@ -467,6 +467,87 @@ fn mismatched_inputs_are_refused_with_the_file_named() {
 }
 
 #[test]
+fn augmentation_is_seeded_the_same_on_one_and_two_threads_and_changes_what_is_learned() {
+    let t = tempfile::tempdir().unwrap();
+    let aug = [
+        "steps=3",
+        "val.every=0",
+        "checkpoint.every=0",
+        "augment.brightness=0.4",
+        "augment.contrast=0.3",
+        "augment.saturation=0.5",
+        "augment.hue=0.1",
+        "augment.noise=6.0",
+        "augment.blur=0.5",
+    ];
+    let cfg = config(&datasets(), &aug);
+    assert_eq!(cfg.augment.as_ref().unwrap().hue, 0.1);
+    let on = |threads: usize, name: &str, cfg: &TrainConfig| {
+        let out = t.path().join(name);
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| run(cfg, &out, Mode::Fresh).unwrap());
+        (losses(&out), common_weights(&out.join("model")))
+    };
+    let one = on(1, "one", &cfg);
+    let two = on(2, "two", &cfg);
+    assert_eq!(
+        one, two,
+        "same seed, same augmented steps on 1 and 2 threads"
+    );
+    // The resolved config records the augmentation.
+    let text = std::fs::read_to_string(t.path().join("one/config.toml")).unwrap();
+    assert!(
+        text.contains("[augment]") && text.contains("blur = 0.5"),
+        "{text}"
+    );
+    // Without it the same steps see other images, so the losses differ.
+    let plain = config(&datasets(), &aug[..3]);
+    assert!(plain.augment.is_none());
+    let none = on(2, "none", &plain);
+    assert_ne!(none.0, one.0);
+    assert_eq!(none.0.len(), one.0.len());
+    // Bad ranges, and augmentation of a frozen phi's cached features, are
+    // refused with the setting named.
+    let bad = |extra: &[&str]| {
+        let mut o = vec![
+            format!("data.manifest=\"{}\"", fixture().manifest.display()),
+            "augment.hue=0.9".to_string(),
+        ];
+        o.extend(extra.iter().map(|s| s.to_string()));
+        TrainConfig::read(&repo().join("configs/train/tiny.toml"), &o)
+            .unwrap_err()
+            .to_string()
+    };
+    let e = bad(&[]);
+    assert!(e.contains("augment.hue") && e.contains("tiny.toml"), "{e}");
+    let e = bad(&[
+        "augment.hue=0.1",
+        "model.init=\"x\"",
+        "features.cache=\"f\"",
+    ]);
+    assert!(e.contains("[augment]") && e.contains("[features]"), "{e}");
+}
+
+/// Every file of a saved model, by name.
+fn common_weights(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut files: Vec<(String, Vec<u8>)> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| {
+            let e = e.unwrap();
+            (
+                e.file_name().to_string_lossy().into_owned(),
+                std::fs::read(e.path()).unwrap(),
+            )
+        })
+        .collect();
+    files.sort();
+    files
+}
+
+#[test]
 fn a_frozen_phi_run_trains_all_but_phi_on_cached_features_and_reuses_them() {
     use rpf_train::run::Event as E;
     let t = tempfile::tempdir().unwrap();

@@ -26,8 +26,11 @@ pub(super) fn step(
     features: Option<&FeatureCache>,
 ) -> Result<(RpfModel, StepRecord), TrainError> {
     let t0 = Instant::now();
-    let records = stream.next_episodes(cfg.batch_size)?;
+    let mut records = stream.next_episodes(cfg.batch_size)?;
     let step = progress.step + 1;
+    if let Some(a) = &cfg.augment {
+        crate::augment::augment(a, cfg.seed, step, &mut records);
+    }
     let lr = cfg.optim.lr_at(step, cfg.steps);
     let batch = make_batch(&records)?;
     let tensors = match features {
