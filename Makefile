@@ -57,7 +57,7 @@ scenes: build
 # Evaluation on the committed frozen manifests (test houses are regenerated
 # from their seeds where missing and checked by content hash). Each
 # (manifest, policy, weights) is run once: existing results are skipped.
-SUITES ?= base-follow base-home noise-follow noise-home obstacle-follow length-follow world-change
+SUITES ?= base-follow base-home noise-follow noise-home obstacle-follow length-follow world-change open-follow open-home flat-follow flat-home
 BASELINES ?= open-loop servoing reconstruct expert
 # The runs whose model/ is evaluated: by default the committed models of
 # the reported policy and its twin without visual memory.

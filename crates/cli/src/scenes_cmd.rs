@@ -63,6 +63,23 @@ enum ScenesCommand {
         #[arg(long)]
         force: bool,
     },
+    /// Copy a scene with every texture replaced by its mean colour (the
+    /// same geometry, objects and light): whether a policy needs the
+    /// texture. A generated textured house becomes the flat house of its
+    /// index (what `generate --style flat` makes); any other scene is
+    /// named --id.
+    Flatten {
+        /// Scene directory.
+        #[arg(long)]
+        scene: PathBuf,
+        /// Directory of the copy (must not exist).
+        #[arg(long)]
+        out: PathBuf,
+        /// Id of the copy (default: the scene's id with `-flat`; not for
+        /// generated houses, whose copy has the flat house's id).
+        #[arg(long)]
+        id: Option<String>,
+    },
     /// Print a scene's content hash.
     Hash {
         /// Scene directory.
@@ -276,6 +293,33 @@ pub fn run(args: ScenesArgs) -> Result<()> {
             for w in &d.warnings {
                 println!("warning:      {w}");
             }
+        }
+        ScenesCommand::Flatten { scene, out, id } => {
+            if out.exists() {
+                bail!(
+                    "{} exists: the flat copy goes to a new directory",
+                    out.display()
+                );
+            }
+            let files = rpf_scenes::SceneFiles::read_dir(&scene)
+                .with_context(|| format!("reading scene {}", scene.display()))?;
+            let flat = house::flat_copy(&files, id.as_deref())
+                .with_context(|| format!("flattening scene {}", scene.display()))?;
+            let replaced = files.files.len() - flat.files.len();
+            if !flat
+                .write_new_to(&out)
+                .with_context(|| format!("writing {}", out.display()))?
+            {
+                bail!(
+                    "{} appeared while the copy was written: left as it is",
+                    out.display()
+                );
+            }
+            let s = load_scene(&out).with_context(|| format!("loading {}", out.display()))?;
+            println!(
+                "{}: {} texture images replaced by their mean colours, content hash {}",
+                s.meta.id, replaced, s.content_hash
+            );
         }
         ScenesCommand::Hash { scene } => {
             let h = rpf_scenes::content_hash(&scene)

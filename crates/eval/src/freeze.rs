@@ -49,6 +49,11 @@ pub enum SuiteChoice {
     OpenFollow,
     /// The same, homing.
     OpenHome,
+    /// The base-follow episodes in the test houses with mean colours for
+    /// textures.
+    FlatFollow,
+    /// The same, homing.
+    FlatHome,
     /// Execution in changed worlds.
     WorldChange,
 }
@@ -67,6 +72,8 @@ impl SuiteChoice {
             SuiteChoice::LengthFollow => "length-follow",
             SuiteChoice::OpenFollow => "open-follow",
             SuiteChoice::OpenHome => "open-home",
+            SuiteChoice::FlatFollow => "flat-follow",
+            SuiteChoice::FlatHome => "flat-home",
             SuiteChoice::WorldChange => "world-change",
         };
         suites().into_iter().filter(|s| s.name == name).collect()
@@ -92,6 +99,12 @@ pub struct SuiteSpec {
     pub size: HouseSize,
     /// Style of the houses.
     pub style: HouseStyle,
+    /// The suite whose episodes it holds, each moved to the house of the
+    /// same index in this suite's style (None: it samples its own). Only
+    /// for styles with the same geometry and world variants as the other
+    /// suite's houses: the flat houses are the textured ones in mean
+    /// colours.
+    pub episodes_of: Option<&'static str>,
 }
 
 fn sweep(task: Task, axis: Axis, values: &[f64]) -> Vec<(Task, Axis, f64)> {
@@ -115,6 +128,7 @@ pub fn suites() -> Vec<SuiteSpec> {
             houses: 2,
             size: HouseSize::Standard,
             style: HouseStyle::Textured,
+            episodes_of: None,
         },
         SuiteSpec {
             name: "base-follow",
@@ -125,6 +139,7 @@ pub fn suites() -> Vec<SuiteSpec> {
             houses: 10,
             size: HouseSize::Standard,
             style: HouseStyle::Textured,
+            episodes_of: None,
         },
         SuiteSpec {
             name: "base-home",
@@ -135,6 +150,7 @@ pub fn suites() -> Vec<SuiteSpec> {
             houses: 10,
             size: HouseSize::Standard,
             style: HouseStyle::Textured,
+            episodes_of: None,
         },
         SuiteSpec {
             name: "noise-follow",
@@ -145,6 +161,7 @@ pub fn suites() -> Vec<SuiteSpec> {
             houses: 10,
             size: HouseSize::Standard,
             style: HouseStyle::Textured,
+            episodes_of: None,
         },
         SuiteSpec {
             name: "noise-home",
@@ -155,6 +172,7 @@ pub fn suites() -> Vec<SuiteSpec> {
             houses: 10,
             size: HouseSize::Standard,
             style: HouseStyle::Textured,
+            episodes_of: None,
         },
         SuiteSpec {
             name: "obstacle-follow",
@@ -165,6 +183,7 @@ pub fn suites() -> Vec<SuiteSpec> {
             houses: 10,
             size: HouseSize::Standard,
             style: HouseStyle::Textured,
+            episodes_of: None,
         },
         SuiteSpec {
             name: "length-follow",
@@ -175,6 +194,7 @@ pub fn suites() -> Vec<SuiteSpec> {
             houses: 8,
             size: HouseSize::Large,
             style: HouseStyle::Textured,
+            episodes_of: None,
         },
         SuiteSpec {
             name: "open-follow",
@@ -185,6 +205,7 @@ pub fn suites() -> Vec<SuiteSpec> {
             houses: 10,
             size: HouseSize::Standard,
             style: HouseStyle::Open,
+            episodes_of: None,
         },
         SuiteSpec {
             name: "open-home",
@@ -195,6 +216,29 @@ pub fn suites() -> Vec<SuiteSpec> {
             houses: 10,
             size: HouseSize::Standard,
             style: HouseStyle::Open,
+            episodes_of: None,
+        },
+        SuiteSpec {
+            name: "flat-follow",
+            description: "The base-follow episodes in the same ten test houses with every texture replaced by its mean colour (house style `flat`: same geometry, furniture and light): what a policy does without the texture.",
+            settings: vec![(Task::Follow, Axis::Base, 0.0)],
+            episodes: 500,
+            split: Split::Test,
+            houses: 10,
+            size: HouseSize::Standard,
+            style: HouseStyle::Flat,
+            episodes_of: Some("base-follow"),
+        },
+        SuiteSpec {
+            name: "flat-home",
+            description: "The base-home episodes in the same ten test houses with every texture replaced by its mean colour (house style `flat`).",
+            settings: vec![(Task::Home, Axis::Base, 0.0)],
+            episodes: 500,
+            split: Split::Test,
+            houses: 10,
+            size: HouseSize::Standard,
+            style: HouseStyle::Flat,
+            episodes_of: Some("base-home"),
         },
         SuiteSpec {
             name: "world-change",
@@ -205,6 +249,7 @@ pub fn suites() -> Vec<SuiteSpec> {
             houses: 10,
             size: HouseSize::Standard,
             style: HouseStyle::Textured,
+            episodes_of: None,
         },
     ]
 }
@@ -229,6 +274,7 @@ pub fn validation_suite(episodes: usize, houses: u32) -> SuiteSpec {
         houses,
         size: HouseSize::Standard,
         style: HouseStyle::Textured,
+        episodes_of: None,
     }
 }
 
@@ -437,6 +483,9 @@ pub fn freeze(
     scenes_root: &Path,
     camera: &Camera,
 ) -> Result<EvalManifest, EvalError> {
+    if let Some(of) = spec.episodes_of {
+        return freeze_moved(spec, of, scenes_root, camera);
+    }
     let (split, size, style) = (spec.split, spec.size, spec.style);
     house::generate_split_styled(scenes_root, split, size, style, 0..spec.houses, &|| {})?;
     let mut scenes: Vec<Scene> = Vec::new();
@@ -545,6 +594,76 @@ pub fn freeze(
         settings,
         episodes,
     })
+}
+
+/// Freeze `spec` as the episodes of suite `of` moved to `spec`'s houses
+/// (see [`SuiteSpec::episodes_of`]).
+fn freeze_moved(
+    spec: &SuiteSpec,
+    of: &str,
+    scenes_root: &Path,
+    camera: &Camera,
+) -> Result<EvalManifest, EvalError> {
+    let fail = |message: String| EvalError::Freeze {
+        suite: spec.name.to_string(),
+        message,
+    };
+    let base = suite(of).ok_or_else(|| fail(format!("no suite {of:?} to take episodes of")))?;
+    let same = (
+        &base.settings,
+        base.episodes,
+        base.split,
+        base.houses,
+        base.size,
+    ) == (
+        &spec.settings,
+        spec.episodes,
+        spec.split,
+        spec.houses,
+        spec.size,
+    );
+    if !same || base.episodes_of.is_some() || spec.style != HouseStyle::Flat {
+        return Err(fail(format!(
+            "its episodes can only be those of a suite with the same settings and houses, in flat houses ({of} is not)"
+        )));
+    }
+    let mut m = freeze(&base, scenes_root, camera)?;
+    let (split, size, style) = (spec.split, spec.size, spec.style);
+    house::generate_split_styled(scenes_root, split, size, style, 0..spec.houses, &|| {})?;
+    let mut moved: BTreeMap<String, Scene> = BTreeMap::new();
+    for (i, entry) in m.scenes.iter().enumerate() {
+        let dir = house::house_dir_styled(scenes_root, split, i as u32, size, style);
+        let s = rpf_scenes::load_scene(&dir)?;
+        if s.meta.variant_key() != entry.id {
+            return Err(fail(format!(
+                "{} does not have the world variants of {}",
+                s.meta.id, entry.id
+            )));
+        }
+        moved.insert(entry.id.clone(), s);
+    }
+    for e in &mut m.episodes {
+        let s = &moved[&e.episode.scene_id];
+        e.episode.scene_id = s.meta.id.clone();
+        e.episode.scene_hash = s.content_hash;
+    }
+    m.scenes = m
+        .scenes
+        .iter()
+        .map(|entry| {
+            let s = &moved[&entry.id];
+            SceneEntry {
+                id: s.meta.id.clone(),
+                split: s.meta.split,
+                hash: s.content_hash,
+                generator: s.meta.generator.clone(),
+                dir: None,
+            }
+        })
+        .collect();
+    m.name = spec.name.to_string();
+    m.description = spec.description.to_string();
+    Ok(m)
 }
 
 #[cfg(test)]

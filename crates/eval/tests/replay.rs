@@ -534,3 +534,54 @@ fn stop_rules_stay_where_stay_is_weighed_latch_the_stay_and_refuse_unsure_stays(
         assert!(e.to_string().contains(says), "{e}");
     }
 }
+
+#[test]
+fn the_flat_suites_hold_the_base_suites_episodes_in_the_flat_houses() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../manifests/eval");
+    for (flat, base) in [("flat-follow", "base-follow"), ("flat-home", "base-home")] {
+        let spec = freeze::suite(flat).unwrap();
+        assert_eq!(spec.episodes_of, Some(base));
+        let b = freeze::suite(base).unwrap();
+        assert_eq!(
+            (
+                &spec.settings,
+                spec.episodes,
+                spec.houses,
+                spec.split,
+                spec.size
+            ),
+            (&b.settings, b.episodes, b.houses, b.split, b.size)
+        );
+        // Another suite's episodes only where the settings and houses match.
+        let mut bad = spec.clone();
+        bad.episodes_of = Some("noise-follow");
+        let t = tempfile::tempdir().unwrap();
+        let e = freeze::freeze(&bad, t.path(), &Default::default())
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("noise-follow is not"), "{e}");
+        let f = EvalManifest::read(&root.join(format!("{flat}.json"))).unwrap();
+        let m = EvalManifest::read(&root.join(format!("{base}.json"))).unwrap();
+        assert_eq!(f.scenes.len(), m.scenes.len());
+        for (a, b) in f.scenes.iter().zip(&m.scenes) {
+            assert_eq!(a.id, b.id.replacen("test-", "test-flat-", 1));
+            let (ga, gb) = (a.generator.as_ref().unwrap(), b.generator.as_ref().unwrap());
+            assert_eq!((ga.seed, ga.size), (gb.seed, gb.size));
+            assert_eq!(ga.style, rpf_scenes::house::HouseStyle::Flat);
+            assert_ne!(a.hash, b.hash);
+        }
+        assert_eq!(f.settings, m.settings);
+        assert_eq!(f.episodes.len(), m.episodes.len());
+        for (a, b) in f.episodes.iter().zip(&m.episodes) {
+            assert_eq!(a.setting, b.setting);
+            assert_eq!(
+                a.episode.scene_id,
+                b.episode.scene_id.replacen("test-", "test-flat-", 1)
+            );
+            let mut ea = a.episode.clone();
+            ea.scene_id = b.episode.scene_id.clone();
+            ea.scene_hash = b.episode.scene_hash;
+            assert_eq!(ea, b.episode, "{flat}: the same episode as {base}");
+        }
+    }
+}

@@ -120,6 +120,7 @@ pub fn propose(dir: &Path, obj: Option<&str>, id: Option<&str>) -> Result<Propos
         double_sided: false,
         skip_degenerate: true,
         removable: Vec::new(),
+        variants_of: None,
         floor: Vec::new(),
         spawn: None,
         lighting: Default::default(),

@@ -242,6 +242,7 @@ impl SceneBuilder {
                 double_sided: self.double_sided,
                 skip_degenerate: false,
                 removable,
+                variants_of: None,
                 floor: Vec::new(),
                 spawn: Some(spawn),
                 lighting: Default::default(),

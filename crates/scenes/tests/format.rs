@@ -184,7 +184,14 @@ fn every_style_is_deterministic_flat_lit_and_named_for_itself() {
     for style in HouseStyle::ALL {
         for split in [Split::Train, Split::Val, Split::Test] {
             for size in [HouseSize::Standard, HouseSize::Large] {
-                assert!(seeds.insert(house::house_seed_styled(split, 7, size, style)));
+                let seed = house::house_seed_styled(split, 7, size, style);
+                if style == HouseStyle::Flat {
+                    // The textured houses' seeds: the same houses.
+                    let textured = house::house_seed_styled(split, 7, size, HouseStyle::Textured);
+                    assert_eq!(seed, textured);
+                } else {
+                    assert!(seeds.insert(seed));
+                }
             }
         }
     }
@@ -204,6 +211,10 @@ fn every_style_is_deterministic_flat_lit_and_named_for_itself() {
         (
             "test-large-open-0010",
             Some((Split::Test, 10, HouseSize::Large, HouseStyle::Open)),
+        ),
+        (
+            "test-flat-0004",
+            Some((Split::Test, 4, HouseSize::Standard, HouseStyle::Flat)),
         ),
         ("val-textured-0001", None),
         ("val-open-large-0001", None),
@@ -246,6 +257,104 @@ fn every_style_is_deterministic_flat_lit_and_named_for_itself() {
             .unwrap();
         assert_eq!(again.content_hash(), files.content_hash());
     }
+}
+
+#[test]
+fn a_flat_house_is_its_textured_house_in_mean_colours() {
+    use house::{HouseSize, HouseStyle};
+    let textured = house::generate_house(Split::Val, 1).unwrap();
+    let flat =
+        house::generate_house_styled(Split::Val, 1, HouseSize::Standard, HouseStyle::Flat).unwrap();
+    let again =
+        house::generate_house_styled(Split::Val, 1, HouseSize::Standard, HouseStyle::Flat).unwrap();
+    assert!(flat == again, "same seed, same bytes");
+    // Flattening the textured house makes the same bytes.
+    assert!(house::flat_copy(&textured, None).unwrap() == flat);
+    assert_eq!(flat.files["scene.obj"], textured.files["scene.obj"]);
+    assert!(flat.files.keys().all(|k| !k.ends_with(".png")));
+
+    let t = format::load_from(&textured).unwrap();
+    let f = format::load_from(&flat).unwrap();
+    assert!(!t.textures.is_empty());
+    assert!(f.textures.is_empty());
+    assert_eq!(f.meta.id, "val-flat-0001");
+    let g = f.meta.generator.as_ref().unwrap();
+    assert_eq!(g.style, HouseStyle::Flat);
+    assert_eq!(g.seed, t.meta.generator.as_ref().unwrap().seed);
+    assert_eq!(f.meta.lighting, t.meta.lighting);
+    assert_eq!(f.meta.removable, t.meta.removable);
+    // The same furniture in every world variant.
+    assert_eq!(f.meta.variants_of.as_deref(), Some("val-0001"));
+    assert_eq!(f.objects, t.objects);
+    assert_eq!(f.triangles.len(), t.triangles.len());
+    assert_eq!(f.materials.len(), t.materials.len());
+    let mut painted = 0;
+    for (a, b) in t.materials.iter().zip(&f.materials) {
+        assert_eq!(a.name, b.name);
+        assert!(b.texture.is_none());
+        let want = match a.texture {
+            Some(i) => {
+                painted += 1;
+                format::mean_colour(&t.textures[i as usize])
+            }
+            None => a.diffuse,
+        };
+        for (x, y) in b.diffuse.iter().zip(want) {
+            assert!(
+                (x - y).abs() < 1e-4,
+                "{}: {:?} against {want:?}",
+                a.name,
+                b.diffuse
+            );
+        }
+    }
+    assert!(painted > 5, "{painted} textured materials");
+    // A fresh clone regenerates it from its sidecar.
+    let regenerated =
+        house::generate_house_with(&f.meta.id, Split::Val, g.seed, g.size, g.style).unwrap();
+    assert_eq!(regenerated.content_hash(), flat.content_hash());
+
+    // Other generated styles have nothing to flatten; a generated house
+    // keeps its flat id.
+    let painted =
+        house::generate_house_styled(Split::Val, 1, HouseSize::Standard, HouseStyle::Painted)
+            .unwrap();
+    let e = house::flat_copy(&painted, None).unwrap_err().to_string();
+    assert!(e.contains("style painted"), "{e}");
+    let e = house::flat_copy(&textured, Some("mine"))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("val-flat-0001"), "{e}");
+}
+
+#[test]
+fn a_users_scene_is_flattened_under_an_id_of_its_own() {
+    let dir = tempfile::tempdir().unwrap();
+    common::write_room(dir.path());
+    let files = format::SceneFiles::read_dir(dir.path()).unwrap();
+    let room = format::load_from(&files).unwrap();
+    let wood = room.materials.iter().find(|m| m.name == "wood").unwrap();
+    let mean = format::mean_colour(&room.textures[wood.texture.unwrap() as usize]);
+
+    let flat = house::flat_copy(&files, None).unwrap();
+    assert!(!flat.files.contains_key("tex/wood.png"));
+    let mtl = String::from_utf8(flat.files["room.mtl"].clone()).unwrap();
+    assert!(!mtl.contains("map_Kd"), "{mtl}");
+    assert!(mtl.contains("newmtl red\nKd 0.9 0.1 0.1\n"), "{mtl}");
+    let out = dir.path().join("flat");
+    assert!(flat.write_new_to(&out).unwrap());
+    let s = load_scene(&out).unwrap();
+    assert_eq!(s.meta.id, format!("{}-flat", room.meta.id));
+    assert_eq!(s.meta.variants_of.as_ref(), Some(&room.meta.id));
+    assert_eq!(s.objects, room.objects);
+    assert!(s.textures.is_empty());
+    let w = s.materials.iter().find(|m| m.name == "wood").unwrap();
+    for (x, y) in w.diffuse.iter().zip(mean) {
+        assert!((x - y).abs() < 1e-4, "{:?} against {mean:?}", w.diffuse);
+    }
+    assert_eq!(s.triangles.len(), room.triangles.len());
+    let named = house::flat_copy(&files, Some("plain-room")).unwrap();
+    assert_eq!(format::load_from(&named).unwrap().meta.id, "plain-room");
 }
 
 #[test]

@@ -221,7 +221,7 @@ pub(super) fn into_scene_objects(
         bounds.union(&ob);
         out.push(SceneObject {
             removable: meta.is_removable(&name),
-            u: object_u(&meta.id, &name),
+            u: object_u(meta.variant_key(), &name),
             name,
             triangles: start..triangles.len() as u32,
             bounds: ob,

@@ -9,6 +9,7 @@
 //! here.
 
 mod files;
+mod flatten;
 mod geometry;
 mod hash;
 mod load;
@@ -18,6 +19,7 @@ mod sidecar;
 mod write;
 
 pub use files::{SceneFiles, list_files};
+pub use flatten::{mean_colour, with_mean_colours};
 pub use geometry::MIN_TRIANGLE_AREA;
 pub use hash::{content_hash, object_u};
 pub use load::{load_from, load_scene};

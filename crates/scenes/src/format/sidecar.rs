@@ -154,11 +154,22 @@ pub enum HouseStyle {
     /// colour per room, dark floors), wide openings in place of doors,
     /// corridors, sparse furniture, each house's own light.
     Open,
+    /// The textured house of the same split, size and index (same seed,
+    /// geometry, furniture and light) with every texture replaced by its
+    /// mean colour ([`crate::format::with_mean_colours`]): what is left of
+    /// a textured house when its texture is taken away.
+    Flat,
 }
 
 impl HouseStyle {
-    /// Every style, in the order of their seed ranges.
-    pub const ALL: [HouseStyle; 3] = [HouseStyle::Textured, HouseStyle::Painted, HouseStyle::Open];
+    /// Every style, in the order of their seed ranges (flat houses share
+    /// the textured houses' seeds).
+    pub const ALL: [HouseStyle; 4] = [
+        HouseStyle::Textured,
+        HouseStyle::Painted,
+        HouseStyle::Open,
+        HouseStyle::Flat,
+    ];
 
     /// Is this the default style?
     pub fn is_textured(&self) -> bool {
@@ -171,6 +182,7 @@ impl HouseStyle {
             HouseStyle::Textured => "textured",
             HouseStyle::Painted => "painted",
             HouseStyle::Open => "open",
+            HouseStyle::Flat => "flat",
         }
     }
 }
@@ -182,7 +194,7 @@ impl std::str::FromStr for HouseStyle {
             .into_iter()
             .find(|h| h.as_str() == s)
             .ok_or_else(|| {
-                format!("unknown house style {s:?} (expected textured, painted or open)")
+                format!("unknown house style {s:?} (expected textured, painted, open or flat)")
             })
     }
 }
@@ -292,6 +304,12 @@ pub struct SceneMeta {
     /// `["furniture_*"]`. Every entry must match at least one object.
     #[serde(default)]
     pub removable: Vec<String>,
+    /// The scene id whose world variants this scene has: the removable
+    /// objects' keys u are drawn from it instead of `id`, so a copy of a
+    /// scene under another id (a flat copy, `rpf scenes flatten`) keeps the
+    /// same furniture in every variant. Omitted: `id`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub variants_of: Option<String>,
     /// OBJ objects whose upward-facing faces near z = 0 are walkable floor
     /// (names or glob patterns, e.g. `["*floor*"]`, each matching at least
     /// one object); when absent, such faces of every object are floor. Cells with no floor under them are
@@ -315,6 +333,12 @@ fn default_obj() -> String {
 }
 
 impl SceneMeta {
+    /// The id the removable objects' keys u are drawn from
+    /// ([`SceneMeta::variants_of`], or the scene's own id).
+    pub fn variant_key(&self) -> &str {
+        self.variants_of.as_deref().unwrap_or(&self.id)
+    }
+
     /// Whether an object is removable furniture (its name matches an entry
     /// of `removable`).
     pub fn is_removable(&self, name: &str) -> bool {
@@ -384,6 +408,11 @@ pub fn read_meta(src: &SceneFiles) -> Result<SceneMeta, SceneError> {
             "id {:?} must be non-empty and contain no slashes",
             meta.id
         )));
+    }
+    if meta.variants_of.as_deref().is_some_and(str::is_empty) {
+        return Err(bad(
+            "variants_of is empty (omit it to use the scene's own id)".into(),
+        ));
     }
     if let Some(s) = meta.spawn {
         let finite = s.min.iter().chain(s.max.iter()).all(|v| v.is_finite());

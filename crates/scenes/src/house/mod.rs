@@ -54,7 +54,9 @@ pub const CHECKED_VARIANTS: [f64; 7] = [0.0, 0.1, 0.3, 0.5, 0.7, 0.9, 1.0];
 /// The seed of house `index` of a split. Seeds of different splits, sizes
 /// and styles come from disjoint ranges: standard textured train, val,
 /// test, other houses use k * 2^32 + index for k = 0, 1, 2, 3; large houses
-/// k = 4, 5, 6, 7; painted houses add 8 to k, open ones 16.
+/// k = 4, 5, 6, 7; painted houses add 8 to k, open ones 16. Flat houses
+/// are the textured houses of the same seeds, their textures replaced by
+/// mean colours.
 pub fn house_seed(split: Split, index: u32) -> u64 {
     house_seed_sized(split, index, HouseSize::Standard)
 }
@@ -73,7 +75,7 @@ pub fn house_seed_styled(split: Split, index: u32, size: HouseSize, style: House
         Split::Other => 3,
     } + if size == HouseSize::Large { 4 } else { 0 }
         + match style {
-            HouseStyle::Textured => 0,
+            HouseStyle::Textured | HouseStyle::Flat => 0,
             HouseStyle::Painted => 8,
             HouseStyle::Open => 16,
         };
@@ -171,6 +173,19 @@ pub fn generate_house_with(
     size: HouseSize,
     style: HouseStyle,
 ) -> Result<SceneFiles, SceneError> {
+    if style == HouseStyle::Flat {
+        // The textured house under its own id: its world variants (drawn
+        // from the id) and so its checks and draws are that house's.
+        let Some((s, index, z, HouseStyle::Flat)) = parse_house_id(id) else {
+            return Err(SceneError::Generation {
+                seed,
+                message: format!("{id:?} is not the id of a flat house (e.g. test-flat-0003)"),
+            });
+        };
+        let textured_id = house_id_styled(s, index, z, HouseStyle::Textured);
+        let textured = generate_house_with(&textured_id, split, seed, size, HouseStyle::Textured)?;
+        return flat_house(&textured, id);
+    }
     let mut spec = paint::spec(style);
     let label = match (size, style) {
         (HouseSize::Standard, HouseStyle::Textured) => "rpf-house".to_string(),
@@ -209,6 +224,85 @@ pub fn generate_house_with(
         seed,
         message: last_error,
     })
+}
+
+/// A copy of the scene `files` with every texture replaced by its mean
+/// colour ([`format::with_mean_colours`]). A generated textured house
+/// becomes the flat house of the same split, size and index (the id and
+/// style its sidecar records, the bytes `generate --style flat` makes);
+/// any other scene gets `id`, by default its own with `-flat` added.
+/// Generated houses of the other styles are refused: they have no textures
+/// to replace.
+pub fn flat_copy(files: &SceneFiles, id: Option<&str>) -> Result<SceneFiles, SceneError> {
+    let (meta, path) = sidecar_of(files)?;
+    let refuse = |message: String| SceneError::Sidecar {
+        message,
+        path: path.clone(),
+    };
+    let new_id = match &meta.generator {
+        Some(g) if g.name == GENERATOR_NAME => {
+            if g.style != HouseStyle::Textured {
+                return Err(refuse(format!(
+                    "{} is a generated house of style {}: flat houses are made from textured ones",
+                    meta.id, g.style
+                )));
+            }
+            let Some((split, index, size, _)) = parse_house_id(&meta.id) else {
+                return Err(refuse(format!(
+                    "{} is not the id of a generated house",
+                    meta.id
+                )));
+            };
+            if let Some(id) = id {
+                return Err(refuse(format!(
+                    "the flat copy of generated house {} is house {}; it cannot be named {id}",
+                    meta.id,
+                    house_id_styled(split, index, size, HouseStyle::Flat)
+                )));
+            }
+            house_id_styled(split, index, size, HouseStyle::Flat)
+        }
+        _ => id.map_or_else(|| format!("{}-flat", meta.id), str::to_string),
+    };
+    flat_house(files, &new_id)
+}
+
+/// The sidecar of `files`, parsed, and its path for messages.
+fn sidecar_of(files: &SceneFiles) -> Result<(SceneMeta, std::path::PathBuf), SceneError> {
+    let path = files.path(format::SIDECAR);
+    let text = files
+        .files
+        .get(format::SIDECAR)
+        .and_then(|b| std::str::from_utf8(b).ok())
+        .ok_or_else(|| SceneError::MissingFile {
+            what: "sidecar".into(),
+            path: path.clone(),
+        })?;
+    let meta: SceneMeta = toml::from_str(text).map_err(|e| SceneError::Sidecar {
+        path: path.clone(),
+        message: e.to_string(),
+    })?;
+    Ok((meta, path))
+}
+
+/// `files` with mean colours for textures, its sidecar's id `id` and (for
+/// a generated house) style flat.
+fn flat_house(files: &SceneFiles, id: &str) -> Result<SceneFiles, SceneError> {
+    let mut flat = format::with_mean_colours(files)?;
+    let (mut meta, _) = sidecar_of(files)?;
+    // The same furniture in every world variant as the scene copied.
+    if meta.variants_of.is_none() && meta.id != id {
+        meta.variants_of = Some(meta.id.clone());
+    }
+    meta.id = id.to_string();
+    if let Some(g) = meta.generator.as_mut() {
+        g.style = HouseStyle::Flat;
+    }
+    let toml_text = toml::to_string(&meta).expect("the sidecar always serialises");
+    flat.files
+        .insert(format::SIDECAR.into(), toml_text.into_bytes());
+    flat.label = Path::new(id).to_path_buf();
+    Ok(flat)
 }
 
 /// Load a generated house and check that every checked world variant has
@@ -316,6 +410,7 @@ fn sidecar(house: &House, layout: &Layout, mut removable: Vec<String>) -> SceneM
         double_sided: false,
         skip_degenerate: false,
         removable,
+        variants_of: None,
         spawn: Some(SpawnRegion {
             min: [h, h],
             max: [f64::from(layout.width) - h, f64::from(layout.depth) - h],

@@ -30,7 +30,7 @@ pub(super) struct StyleSpec {
 /// The spec of a standard-size house of `style`.
 pub(super) fn spec(style: HouseStyle) -> StyleSpec {
     match style {
-        HouseStyle::Textured => StyleSpec {
+        HouseStyle::Textured | HouseStyle::Flat => StyleSpec {
             layout: LayoutStyle::CLASSIC,
             rooms: (3, 8),
             area: (11.0, 22.0),
