@@ -39,8 +39,15 @@ pub const RECIPE_FORMAT: u32 = 1;
 mod rate {
     /// A training step of the whole network.
     pub const FULL: f64 = 10.0;
-    /// A training step with phi frozen on cached features.
-    pub const FROZEN: f64 = 200.0;
+    /// A training step with phi frozen on cached features, of a controller
+    /// of the default widths (memory 64, MLP 128, GRU 128).
+    pub const FROZEN: f64 = 220.0;
+    /// The sum of those widths.
+    pub const FROZEN_WIDTH: f64 = 320.0;
+    /// How a frozen step's cost grows with that sum: measured 220
+    /// episodes/s at 320 and 85 at 640 (memory 128, MLP 256, GRU 256),
+    /// 2^1.37 slower at twice the width.
+    pub const FROZEN_EXPONENT: f64 = 1.37;
     /// Roll-outs driven by a model.
     pub const ROLLOUTS: f64 = 17.0;
     /// phi over an episode's images into the cache.
@@ -283,10 +290,9 @@ struct Recipe<'a> {
     rollouts: Option<DatagenConfig>,
     suites: Vec<Suite>,
     val_manifest: Option<PathBuf>,
-    /// Whether this process has done any work yet (a training step, a
-    /// shard, a feature file, a validation) rather than only finding what
-    /// an earlier one made.
-    worked: Cell<bool>,
+    /// Units of work this process has done (training steps, shards,
+    /// feature files) rather than only finding what an earlier one made.
+    work: Cell<u64>,
 }
 
 impl Recipe<'_> {
@@ -294,13 +300,18 @@ impl Recipe<'_> {
     /// some work (so that a run stopped at every chance still progresses:
     /// finding finished work again never counts as a step).
     fn stop_now(&self, stop: &dyn Stop) -> bool {
-        self.worked.get() && stop.requested()
+        self.work.get() > 0 && stop.requested()
+    }
+
+    /// Note one unit of work done by this process.
+    fn mark_work(&self) {
+        self.work.set(self.work.get() + 1);
     }
 
     /// Forward a roll-out or training event, noting a training step as work.
     fn forward(&self, e: DaggerEvent<'_>, on_event: &mut dyn FnMut(RecipeEvent<'_>)) {
         if matches!(e, DaggerEvent::Train(Event::Step(_))) {
-            self.worked.set(true);
+            self.mark_work();
         }
         on_event(RecipeEvent::Dagger(e));
     }
@@ -439,16 +450,27 @@ impl Recipe<'_> {
         Ok(c)
     }
 
-    /// The estimated seconds of `phase` when the data holds `data_episodes`.
-    fn estimate_s(&self, phase: &PhaseConfig, data_episodes: u64) -> f64 {
-        let batch = phase
-            .set
+    /// The estimated seconds of phase `i` (0-based) when the data holds
+    /// `data_episodes`.
+    fn estimate_s(&self, i: usize, data_episodes: u64) -> f64 {
+        let phase = &self.cfg.phase[i];
+        let batch = override_value(&phase.set, "batch_size").unwrap_or(self.base.batch_size as f64);
+        // The controller's widths in force: the base config's, then every
+        // phase's `model` overrides up to this one, the last one winning.
+        let m = &self.base.model.config;
+        let overrides: Vec<String> = self.cfg.phase[..=i]
             .iter()
-            .find_map(|s| {
-                let (k, v) = s.split_once('=')?;
-                (k.trim() == "batch_size").then(|| v.trim().parse::<f64>().ok())?
-            })
-            .unwrap_or(self.base.batch_size as f64);
+            .flat_map(|p| p.model.iter().cloned())
+            .collect();
+        let width: f64 = [
+            ("model.memory_dim", m.memory_dim),
+            ("model.mlp_hidden", m.mlp_hidden),
+            ("model.gru_hidden", m.gru_hidden),
+        ]
+        .iter()
+        .map(|&(k, d)| override_value(&overrides, k).unwrap_or(d as f64))
+        .sum();
+        let frozen_rate = frozen_rate(width);
         let select_eps: f64 = self
             .suites
             .iter()
@@ -460,7 +482,7 @@ impl Recipe<'_> {
         });
         let train = phase.steps as f64 * batch
             / if phase.kind.frozen() {
-                rate::FROZEN
+                frozen_rate
             } else {
                 rate::FULL
             };
@@ -488,12 +510,27 @@ impl Recipe<'_> {
             u64::from(r.shard_count()) * u64::from(r.episodes_per_shard)
         });
         let mut s = 0.0;
-        for p in &self.cfg.phase[from..] {
-            s += self.estimate_s(p, data_episodes);
+        for (i, p) in self.cfg.phase.iter().enumerate().skip(from) {
+            s += self.estimate_s(i, data_episodes);
             data_episodes += per_round * p.beta.len() as u64;
         }
         s
     }
+}
+
+/// Episodes per second of a frozen step of a controller whose memory,
+/// MLP and GRU widths sum to `width`.
+fn frozen_rate(width: f64) -> f64 {
+    rate::FROZEN / (width / rate::FROZEN_WIDTH).powf(rate::FROZEN_EXPONENT)
+}
+
+/// The value of the last `KEY=VALUE` override of `key` in `set`, as a
+/// number (None when none sets it or its value is not a number).
+fn override_value(set: &[String], key: &str) -> Option<f64> {
+    set.iter().rev().find_map(|s| {
+        let (k, v) = s.split_once('=')?;
+        (k.trim() == key).then(|| v.trim().parse::<f64>().ok())?
+    })
 }
 
 /// Where a run's weights start.
@@ -588,7 +625,7 @@ fn open<'a>(
         base,
         rollouts,
         suites,
-        worked: Cell::new(false),
+        work: Cell::new(0),
     };
     // Every phase's train config, with its overrides, before anything runs.
     if recipe.base.model.init.is_some()
@@ -721,7 +758,7 @@ pub fn run(
         .built;
     }
     if built > 0 {
-        recipe.worked.set(true);
+        recipe.mark_work();
     }
     let data_wall = previous
         .as_ref()
@@ -752,6 +789,7 @@ pub fn run(
     for (i, phase) in cfg.phase.iter().enumerate() {
         let index = i + 1;
         let t = Instant::now();
+        let work_before = recipe.work.get();
         let carried_s = carried(index);
         let episodes_now: u64 = state.parts.iter().map(|p| p.rows()).sum();
         on_event(RecipeEvent::Phase {
@@ -773,8 +811,12 @@ pub fn run(
             // Finished in an earlier session: its time then.
             Some(r) => r.wall_s,
             None => {
-                measured += took;
-                estimated += recipe.estimate_s(phase, episodes_now);
+                // Only phases this process worked in tell how fast it is
+                // (one found finished takes seconds whatever its estimate).
+                if recipe.work.get() > work_before {
+                    measured += took;
+                    estimated += recipe.estimate_s(i, episodes_now);
+                }
                 carried_s + took
             }
         };
@@ -901,7 +943,7 @@ fn run_phase(
                     &mut |e| on_event(RecipeEvent::Dagger(e)),
                 )?;
                 if made.built > 0 {
-                    recipe.worked.set(true);
+                    recipe.mark_work();
                 }
                 let episodes = made.manifest.rows();
                 state.parts.push(made.manifest);
@@ -1036,7 +1078,7 @@ fn cache(
                 },
             )?;
             computed += 1;
-            recipe.worked.set(true);
+            recipe.mark_work();
         }
         on_event(RecipeEvent::Features(ShardFeatures {
             done: i + 1,
@@ -1052,4 +1094,33 @@ fn cache(
         shards: total,
         computed,
     }))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_wider_controller_is_estimated_at_its_measured_speed() {
+        assert!((frozen_rate(320.0) - 220.0).abs() < 1e-9);
+        // Memory 128, MLP 256, GRU 256: measured at 85 episodes/s.
+        let wide = frozen_rate(640.0);
+        assert!((wide - 85.0).abs() < 2.0, "{wide}");
+        assert!(frozen_rate(480.0) < 220.0 && frozen_rate(480.0) > wide);
+    }
+
+    #[test]
+    fn the_last_override_of_a_key_is_the_one_in_force() {
+        let set: Vec<String> = ["batch_size=8", "optim.lr=1e-3", " batch_size = 16 "]
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
+        assert_eq!(override_value(&set, "batch_size"), Some(16.0));
+        assert_eq!(override_value(&set, "optim.lr"), Some(1e-3));
+        assert_eq!(override_value(&set, "steps"), None);
+        assert_eq!(
+            override_value(&["model.variant=\"rpf\"".into()], "model.variant"),
+            None
+        );
+    }
 }
