@@ -170,11 +170,15 @@ pub fn run(args: RecipeArgs) -> Result<ExitCode> {
                         c.shards, c.computed
                     )
                 });
+                let took = if record.found {
+                    format!("found finished in {}", duration(record.wall_s))
+                } else {
+                    format!("done in {}", duration(record.wall_s))
+                };
                 println!(
-                    "phase {} {} done in {} ({} new episodes, {} in all{cache}); model {chosen}; about {} left",
+                    "phase {} {} {took} ({} new episodes, {} in all{cache}); model {chosen}; about {} left",
                     record.index,
                     record.name,
-                    duration(record.wall_s),
                     record.new_episodes,
                     record.data_episodes,
                     duration(left_s)

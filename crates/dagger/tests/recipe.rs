@@ -143,10 +143,12 @@ fn timeless(mut r: RecipeReport) -> RecipeReport {
     }
     for p in &mut r.phases {
         p.wall_s = 0.0;
-        // What the cache already held depends on the sessions, too.
+        // What the cache already held depends on the sessions, too (and so
+        // whether a cache phase found everything made).
         if let Some(c) = p.cache.as_mut() {
             c.computed = 0;
         }
+        p.found = false;
     }
     r
 }
@@ -265,7 +267,34 @@ fn every_phase_kind_runs_and_a_run_stopped_in_every_phase_ends_as_an_uninterrupt
         let text = serde_json::to_string(&timeless(r)).unwrap();
         text.replace(&from.display().to_string(), "OUT")
     };
-    assert_eq!(moved(last, &parts), moved(report, &whole));
+    assert_eq!(moved(last, &parts), moved(report.clone(), &whole));
+    // Only its cache phase found its work made: by the stopped run, whose
+    // feature files it shares.
+    let found: Vec<&str> = report
+        .phases
+        .iter()
+        .filter(|p| p.found)
+        .map(|p| p.name.as_str())
+        .collect();
+    assert_eq!(found, ["cache"]);
+
+    // Without its record, a finished run is found again: every phase says
+    // its time is not a measurement, and chooses what it chose.
+    std::fs::rename(whole.join(RECIPE_FILE), dir.path().join("first.json")).unwrap();
+    let again = run(
+        &cfg,
+        &config_path(dir.path()),
+        &opts,
+        &whole,
+        &never(),
+        &mut |_| {},
+    )
+    .unwrap();
+    assert!(again.phases.iter().all(|p| p.found), "{:?}", again.phases);
+    for (a, b) in again.phases.iter().zip(&report.phases) {
+        assert_eq!(a.chosen, b.chosen, "phase {}", a.name);
+    }
+    assert_eq!(again.model, report.model);
 }
 
 #[test]

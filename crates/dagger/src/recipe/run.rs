@@ -143,6 +143,11 @@ pub struct PhaseRecord {
     pub candidates: Vec<Candidate>,
     /// The model after it (the next phase starts from it).
     pub chosen: Option<Candidate>,
+    /// Everything it makes was there when this run came to it (made by
+    /// another run into the same directory, without a record of its own):
+    /// its wall time is the time it took to find it, not to make it.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub found: bool,
 }
 
 /// The data the recipe made before its phases.
@@ -816,10 +821,15 @@ pub fn run(
                 if recipe.work.get() > work_before {
                     measured += took;
                     estimated += recipe.estimate_s(i, episodes_now);
+                } else if carried_s == 0.0 {
+                    record.found = true;
                 }
                 carried_s + took
             }
         };
+        if let Some(r) = earlier {
+            record.found = r.found;
+        }
         report.wall_s += record.wall_s;
         let left = if index < total {
             correction(measured, estimated) * recipe.left_s(index, record.data_episodes)
@@ -866,6 +876,7 @@ fn run_phase(
         cache: None,
         candidates: Vec::new(),
         chosen: state.model.clone(),
+        found: false,
     };
     let incoming = state.model.clone();
     let mut trained: Vec<PathBuf> = Vec::new();
