@@ -26,7 +26,7 @@ $(RPF): build
 
 # The main job: configs/recipe/quick.toml into runs/quick (its expert data,
 # the feature cache of the committed perception weights, a fresh
-# controller, two frozen-phi DAgger rounds, a last low-rate phase), then
+# controller, three frozen-phi DAgger rounds), then
 # the base suites with the baselines and its model into runs/quick/results,
 # with the report (runs/quick/results/report) and trajectory pictures
 # (runs/quick/results/trajectories) beside them.
