@@ -201,15 +201,18 @@ fn every_phase_kind_runs_and_a_run_stopped_in_every_phase_ends_as_an_uninterrupt
     // Then uninterrupted.
 
     let whole = dir.path().join("whole");
-    let report = run(
-        &cfg,
-        &config_path(dir.path()),
-        &opts,
-        &whole,
-        &never(),
-        &mut |_| {},
-    )
-    .unwrap();
+    let uninterrupted = || {
+        run(
+            &cfg,
+            &config_path(dir.path()),
+            &opts,
+            &whole,
+            &never(),
+            &mut |_| {},
+        )
+        .unwrap()
+    };
+    let report = uninterrupted();
     assert!(!report.interrupted);
     let kinds: Vec<PhaseKind> = report.phases.iter().map(|p| p.kind).collect();
     assert_eq!(kinds, cfg.phase.iter().map(|p| p.kind).collect::<Vec<_>>());
@@ -281,15 +284,7 @@ fn every_phase_kind_runs_and_a_run_stopped_in_every_phase_ends_as_an_uninterrupt
     // Without its record, a finished run is found again: every phase says
     // its time is not a measurement, and chooses what it chose.
     std::fs::rename(whole.join(RECIPE_FILE), dir.path().join("first.json")).unwrap();
-    let again = run(
-        &cfg,
-        &config_path(dir.path()),
-        &opts,
-        &whole,
-        &never(),
-        &mut |_| {},
-    )
-    .unwrap();
+    let again = uninterrupted();
     assert!(again.phases.iter().all(|p| p.found), "{:?}", again.phases);
     for (a, b) in again.phases.iter().zip(&report.phases) {
         assert_eq!(a.chosen, b.chosen, "phase {}", a.name);
