@@ -9,25 +9,7 @@ use super::SceneFiles;
 use super::load::load_from;
 use crate::error::SceneError;
 use crate::mesh::Texture;
-
-/// sRGB-encoded value in [0, 1] to linear light (IEC 61966-2-1).
-fn srgb_to_linear(c: f64) -> f64 {
-    if c <= 0.04045 {
-        c / 12.92
-    } else {
-        ((c + 0.055) / 1.055).powf(2.4)
-    }
-}
-
-/// Linear light in [0, 1] to an sRGB-encoded value in [0, 1].
-fn linear_to_srgb(l: f64) -> f64 {
-    let l = l.clamp(0.0, 1.0);
-    if l <= 0.003_130_8 {
-        12.92 * l
-    } else {
-        1.055 * l.powf(1.0 / 2.4) - 0.055
-    }
-}
+use crate::render::texture::{linear_to_srgb, srgb_to_linear};
 
 /// The mean colour of a texture, averaged in linear light as the
 /// renderer's mip chain does, as an sRGB-encoded `Kd` in [0, 1].

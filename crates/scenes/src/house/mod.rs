@@ -234,10 +234,10 @@ pub fn generate_house_with(
 /// Generated houses of the other styles are refused: they have no textures
 /// to replace.
 pub fn flat_copy(files: &SceneFiles, id: Option<&str>) -> Result<SceneFiles, SceneError> {
-    let (meta, path) = sidecar_of(files)?;
+    let meta = format::read_meta(files)?;
     let refuse = |message: String| SceneError::Sidecar {
         message,
-        path: path.clone(),
+        path: files.path(format::SIDECAR),
     };
     let new_id = match &meta.generator {
         Some(g) if g.name == GENERATOR_NAME => {
@@ -267,29 +267,11 @@ pub fn flat_copy(files: &SceneFiles, id: Option<&str>) -> Result<SceneFiles, Sce
     flat_house(files, &new_id)
 }
 
-/// The sidecar of `files`, parsed, and its path for messages.
-fn sidecar_of(files: &SceneFiles) -> Result<(SceneMeta, std::path::PathBuf), SceneError> {
-    let path = files.path(format::SIDECAR);
-    let text = files
-        .files
-        .get(format::SIDECAR)
-        .and_then(|b| std::str::from_utf8(b).ok())
-        .ok_or_else(|| SceneError::MissingFile {
-            what: "sidecar".into(),
-            path: path.clone(),
-        })?;
-    let meta: SceneMeta = toml::from_str(text).map_err(|e| SceneError::Sidecar {
-        path: path.clone(),
-        message: e.to_string(),
-    })?;
-    Ok((meta, path))
-}
-
 /// `files` with mean colours for textures, its sidecar's id `id` and (for
 /// a generated house) style flat.
 fn flat_house(files: &SceneFiles, id: &str) -> Result<SceneFiles, SceneError> {
     let mut flat = format::with_mean_colours(files)?;
-    let (mut meta, _) = sidecar_of(files)?;
+    let mut meta = format::read_meta(files)?;
     // The same furniture in every world variant as the scene copied.
     if meta.variants_of.is_none() && meta.id != id {
         meta.variants_of = Some(meta.id.clone());

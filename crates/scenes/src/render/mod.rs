@@ -87,7 +87,7 @@
 mod bvh;
 mod raster;
 mod resolve;
-mod texture;
+pub(crate) mod texture;
 mod vbuf;
 
 use std::fmt;

@@ -37,7 +37,7 @@ pub(crate) struct MipChain {
 }
 
 /// sRGB-encoded value in [0, 1] to linear light (IEC 61966-2-1).
-fn srgb_to_linear(c: f64) -> f64 {
+pub(crate) fn srgb_to_linear(c: f64) -> f64 {
     if c <= 0.04045 {
         c / 12.92
     } else {
@@ -45,15 +45,19 @@ fn srgb_to_linear(c: f64) -> f64 {
     }
 }
 
-/// Linear light in [0, 1] to an 8-bit sRGB value.
-fn linear_to_srgb8(l: f64) -> u8 {
+/// Linear light (clamped to [0, 1]) to an sRGB-encoded value in [0, 1].
+pub(crate) fn linear_to_srgb(l: f64) -> f64 {
     let l = l.clamp(0.0, 1.0);
-    let c = if l <= 0.003_130_8 {
+    if l <= 0.003_130_8 {
         12.92 * l
     } else {
         1.055 * libm::pow(l, 1.0 / 2.4) - 0.055
-    };
-    (c * 255.0 + 0.5).clamp(0.0, 255.0) as u8
+    }
+}
+
+/// Linear light in [0, 1] to an 8-bit sRGB value.
+fn linear_to_srgb8(l: f64) -> u8 {
+    (linear_to_srgb(l) * 255.0 + 0.5).clamp(0.0, 255.0) as u8
 }
 
 /// Pack an RGB triple as `0x00BBGGRR`.
