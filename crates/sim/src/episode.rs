@@ -72,7 +72,11 @@ pub const SWEEP_J: [u32; 3] = [30, 60, 90];
 /// Label of the sampling streams.
 pub const EPISODE_STREAM: &str = "rpf-sim episode v1";
 
-const MAX_GOALS: u32 = 64;
+/// Goals drawn before sampling gives up. Small homes hold few starts J
+/// actions from any goal, so an episode may need hundreds of draws there;
+/// the draws are sequential in one stream, so an episode found within
+/// fewer draws is the same whatever the limit.
+const MAX_GOALS: u32 = 1024;
 const MAX_STARTS: u32 = 24;
 
 /// Execution steps for a reference of `j` actions: ceil(4 j / 3), so that
