@@ -6,6 +6,7 @@ use std::collections::BTreeMap;
 use rpf_core::Stream;
 use rpf_scenes::{Frame, Renderer, Scene};
 use rpf_shards::EpisodeRecord;
+use rpf_sim::SimError;
 use rpf_sim::episode::{ClearanceBucket, Episode, EpisodeConfig, Sampler, Task};
 use rpf_sim::policy::{EpisodeContext, Memory, WorldView, pose_f32, run_policy};
 use rpf_sim::world::World;
@@ -190,9 +191,7 @@ pub fn make_episode<'a>(
             )
         }
     };
-    let (ep, _) = sampler
-        .sample(plan.seed)
-        .map_err(|e| scene_err(e.to_string()))?;
+    let ep = sample_episode(sampler, plan.seed).map_err(|e| scene_err(e.to_string()))?;
     let exec_field = sampler.exec_field();
     let memory = Memory::render(&ep, demo.renderer, &cfg.camera, frame);
     let (rollout, obs_images, good) = {
@@ -237,4 +236,30 @@ pub fn make_episode<'a>(
     rec.collisions = rollout.collisions;
     rec.poses = rollout.poses.iter().map(pose_f32).collect();
     Ok(rec)
+}
+
+/// Fresh seeds an episode is sampled from after its own seed found none.
+const RETRIES: u64 = 16;
+
+/// The episode of `seed`; where sampling from it finds none (a small home
+/// that holds few paths of J actions with the bucket's clearance), the
+/// first that one of [`RETRIES`] seeds derived from it gives (the episode
+/// records the seed it came from). An episode found from its own seed is
+/// the same as without the retries, so every dataset that sampled without
+/// a failure keeps its bytes.
+fn sample_episode(sampler: &mut Sampler<'_>, seed: u64) -> Result<Episode, SimError> {
+    let mut failure = match sampler.sample(seed) {
+        Ok((ep, _)) => return Ok(ep),
+        Err(e @ SimError::SamplingFailed { .. }) => e,
+        Err(e) => return Err(e),
+    };
+    for attempt in 0..RETRIES {
+        let retry = Stream::derive("rpf-datagen episode retry v1", &[seed, attempt]).next_u64();
+        match sampler.sample(retry) {
+            Ok((ep, _)) => return Ok(ep),
+            Err(e @ SimError::SamplingFailed { .. }) => failure = e,
+            Err(e) => return Err(e),
+        }
+    }
+    Err(failure)
 }

@@ -69,5 +69,5 @@ pub use policy::{
     Actor, EpisodeContext, Memory, Observation, Policy, PolicyError, RunError, WorldView,
     run_policy,
 };
-pub use rollout::{ExpertPolicy, Rollout, SimState, Simulator, run_episode};
+pub use rollout::{Detached, ExpertPolicy, Rollout, SimState, Simulator, run_episode};
 pub use world::{Step, World};

@@ -57,10 +57,7 @@ impl Rollout {
 #[derive(Clone, Debug)]
 pub struct Simulator<'a> {
     world: &'a World,
-    noise: NoiseModel,
-    noise_seed: u64,
-    state: SimState,
-    rollout: Rollout,
+    run: Detached,
 }
 
 impl<'a> Simulator<'a> {
@@ -68,20 +65,22 @@ impl<'a> Simulator<'a> {
     pub fn new(world: &'a World, start: Pose, noise: NoiseModel, noise_seed: u64) -> Self {
         Simulator {
             world,
-            noise,
-            noise_seed,
-            state: SimState {
-                t: 0,
-                pose: start,
-                collided: false,
-                path_length: 0.0,
-                collisions: 0,
-            },
-            rollout: Rollout {
-                poses: vec![start],
-                actions: Vec::new(),
-                collisions: Vec::new(),
-                path_length: 0.0,
+            run: Detached {
+                noise,
+                noise_seed,
+                state: SimState {
+                    t: 0,
+                    pose: start,
+                    collided: false,
+                    path_length: 0.0,
+                    collisions: 0,
+                },
+                rollout: Rollout {
+                    poses: vec![start],
+                    actions: Vec::new(),
+                    collisions: Vec::new(),
+                    path_length: 0.0,
+                },
             },
         }
     }
@@ -102,15 +101,54 @@ impl<'a> Simulator<'a> {
 
     /// Current state.
     pub fn state(&self) -> &SimState {
-        &self.state
+        &self.run.state
     }
 
     /// Execute one action.
     pub fn step(&mut self, action: Action) -> Step {
+        self.run.step(self.world, action)
+    }
+
+    /// The record so far.
+    pub fn rollout(&self) -> &Rollout {
+        &self.run.rollout
+    }
+
+    /// End the run and return its record.
+    pub fn finish(self) -> Rollout {
+        self.run.rollout
+    }
+
+    /// The run without its world, to be stepped on later (for a caller
+    /// that keeps a run between calls and cannot hold the world's borrow,
+    /// such as an environment object).
+    pub fn detach(self) -> Detached {
+        self.run
+    }
+}
+
+/// A run of [`Simulator`] apart from its world: its noise, seed, state and
+/// record. Stepped in the world it was detached from, it goes on exactly
+/// as the simulator would have.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Detached {
+    noise: NoiseModel,
+    noise_seed: u64,
+    state: SimState,
+    rollout: Rollout,
+}
+
+impl Detached {
+    /// The simulator again, in `world`.
+    pub fn attach(self, world: &World) -> Simulator<'_> {
+        Simulator { world, run: self }
+    }
+
+    /// Execute one action in `world` (the world the run was detached
+    /// from: another one moves the same pose through other walls).
+    pub fn step(&mut self, world: &World, action: Action) -> Step {
         let mut rng: Stream = actuation_stream(self.noise_seed, self.state.t as u64);
-        let step = self
-            .world
-            .step(&self.state.pose, action, &self.noise, &mut rng);
+        let step = world.step(&self.state.pose, action, &self.noise, &mut rng);
         self.state.t += 1;
         self.state.pose = step.pose;
         self.state.collided = step.collided;
@@ -123,14 +161,14 @@ impl<'a> Simulator<'a> {
         step
     }
 
+    /// Current state.
+    pub fn state(&self) -> &SimState {
+        &self.state
+    }
+
     /// The record so far.
     pub fn rollout(&self) -> &Rollout {
         &self.rollout
-    }
-
-    /// End the run and return its record.
-    pub fn finish(self) -> Rollout {
-        self.rollout
     }
 }
 
@@ -171,6 +209,17 @@ impl<'a> ExpertPolicy<'a> {
             expert,
             rng: Stream::derive(EXPERT_TIES_STREAM, &[seed]),
         }
+    }
+
+    /// The expert policy with its tie stream as [`ExpertPolicy::into_ties`]
+    /// left it: acts on as the policy it came from would have.
+    pub fn resume(expert: Expert<'a>, ties: Stream) -> Self {
+        ExpertPolicy { expert, rng: ties }
+    }
+
+    /// The tie-breaking stream, where the actions so far left it.
+    pub fn into_ties(self) -> Stream {
+        self.rng
     }
 
     /// The action at a pose.

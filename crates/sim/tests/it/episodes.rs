@@ -4,7 +4,8 @@
 use rpf_core::{Pose, wrap_angle};
 use rpf_sim::{
     Action, BootstrapConfig, ClearanceBucket, Episode, EpisodeConfig, EpisodeMetrics, ExpertPolicy,
-    Sampler, SimError, Task, aggregate, default_steps, homing_actions, homing_poses, run_episode,
+    Sampler, SimError, Simulator, Task, aggregate, default_steps, homing_actions, homing_poses,
+    run_episode,
 };
 
 use crate::common::{house_world, room};
@@ -221,6 +222,38 @@ fn expert_and_open_loop_runs() {
     let o = aggregate(&open_records, &BootstrapConfig::default()).unwrap();
     assert_eq!(o.success.value, 1.0);
     assert!(o.spl.value > 0.5);
+}
+
+#[test]
+fn a_detached_run_and_a_resumed_expert_step_on_as_if_never_parted() {
+    let world = house_world(0.5);
+    let cfg = EpisodeConfig::base(Task::Follow);
+    let mut sampler = Sampler::new(world, world, cfg).unwrap();
+    for seed in 0..4 {
+        let (ep, _) = sampler.sample(seed).unwrap();
+        let ex = world.expert(sampler.exec_field()).unwrap();
+        let mut policy = ExpertPolicy::new(ex, seed);
+        let straight =
+            run_episode(world, &ep, |_, s| Ok::<_, SimError>(policy.act(&s.pose))).unwrap();
+        // The same run, parted from its world and its tie stream after
+        // every step.
+        let mut run = Simulator::for_episode(world, &ep).unwrap().detach();
+        let mut ties = ExpertPolicy::new(ex, seed).into_ties();
+        for t in 0..ep.t {
+            let mut policy = ExpertPolicy::resume(ex, ties);
+            let a = policy.act(&run.state().pose);
+            ties = policy.into_ties();
+            if t % 2 == 0 {
+                run.step(world, a);
+            } else {
+                let mut sim = run.attach(world);
+                sim.step(a);
+                run = sim.detach();
+            }
+        }
+        assert_eq!(run.rollout(), &straight, "seed {seed}");
+        assert_eq!(run.state().t, ep.t as usize);
+    }
 }
 
 #[test]
