@@ -22,5 +22,6 @@ pub mod testing;
 pub use error::EvalError;
 pub use manifest::EvalManifest;
 pub use policies::{
-    PolicyName, ReconstructConfig, ReconstructPolicy, RpfPolicy, ServoingConfig, ServoingPolicy,
+    PolicyName, ReconstructConfig, ReconstructPolicy, RpfActor, RpfPolicy, ServoingConfig,
+    ServoingPolicy,
 };

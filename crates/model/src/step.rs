@@ -1,5 +1,7 @@
 //! Step-wise inference for closed-loop control.
 
+use std::borrow::Cow;
+
 use burn::tensor::activation::softmax;
 use burn::tensor::{Device, Tensor};
 
@@ -47,7 +49,9 @@ impl StepOutput {
 /// `model.valid()`), or every step records a graph for nothing.
 #[derive(Debug)]
 pub struct Controller<'m> {
-    model: &'m RpfModel,
+    /// Borrowed, or for [`RpfModel::into_controller`] a clone that shares
+    /// the weights.
+    model: Cow<'m, RpfModel>,
     device: Device,
     memory: EncodedMemory,
     state: PolicyState,
@@ -68,12 +72,26 @@ impl RpfModel {
     /// A controller for the episodes of `memory` (references, the paths to
     /// walk, homing flags), starting at h_1 = 0 and eta_1 = 0.
     pub fn controller(&self, memory: &MemoryBatch) -> Result<Controller<'_>, ModelError> {
+        Controller::new(Cow::Borrowed(self), memory)
+    }
+
+    /// [`RpfModel::controller`] that owns the model (its parameters are
+    /// shared, not copied): for a caller that keeps the controller beyond
+    /// any borrow of the model, such as a Python object.
+    pub fn into_controller(self, memory: &MemoryBatch) -> Result<Controller<'static>, ModelError> {
+        Controller::new(Cow::Owned(self), memory)
+    }
+}
+
+impl<'m> Controller<'m> {
+    fn new(model: Cow<'m, RpfModel>, memory: &MemoryBatch) -> Result<Self, ModelError> {
+        let this: &RpfModel = &model;
         memory.validate()?;
         if memory.num_episodes == 0 {
             return Err(ModelError::Batch("no episodes".into()));
         }
         let (h, w) = (memory.height, memory.width);
-        let c = self.config();
+        let c = this.config();
         if (h, w) != (c.image_height, c.image_width) {
             return Err(ModelError::Resolution {
                 got_h: h,
@@ -82,8 +100,8 @@ impl RpfModel {
                 want_w: c.image_width,
             });
         }
-        let device = self.device();
-        let visual = self.variant().uses_visual_memory();
+        let device = this.device();
+        let visual = this.variant().uses_visual_memory();
         let mut packer = Packer::Images(Box::new(ImagePacker::new(
             h,
             w,
@@ -96,11 +114,12 @@ impl RpfModel {
         };
         let images = (*packer).finish(h, w, &device);
         tensors.image_rows = rows.map(|r| resolve_rows(r, n, &device));
-        let table = self.feature_table(images, &device);
-        let encoded = self.encode_memory(&tensors, &table);
+        let table = this.feature_table(images, &device);
+        let encoded = this.encode_memory(&tensors, &table);
+        let state = this.initial_state(memory.num_episodes, &device);
         Ok(Controller {
-            model: self,
-            state: self.initial_state(memory.num_episodes, &device),
+            model,
+            state,
             device,
             memory: encoded,
             batch: memory.num_episodes,

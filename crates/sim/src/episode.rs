@@ -407,6 +407,45 @@ pub struct SampleStats {
     pub exec_searches: u32,
 }
 
+/// A [`Sampler`] apart from its worlds: see [`Sampler::detach`].
+#[derive(Debug)]
+pub struct SamplerParts {
+    planner: Option<World>,
+    config: EpisodeConfig,
+    scene_hash: ContentHash,
+    demo_field: CostField,
+    exec_field: CostField,
+}
+
+impl SamplerParts {
+    /// The sampler again, on the worlds it was made for (checked as
+    /// [`Sampler::new`] checks them; another scene is refused).
+    pub fn attach<'a>(self, demo: &'a World, exec: &'a World) -> Result<Sampler<'a>, SimError> {
+        let c = self.config;
+        if demo.scene_hash != self.scene_hash
+            || exec.scene_hash != self.scene_hash
+            || (demo.r - c.demo_r).abs() > 1e-9
+            || (exec.r - c.exec_r).abs() > 1e-9
+        {
+            return Err(SimError::BadConfig {
+                message: format!(
+                    "a sampler of demo_r = {} / exec_r = {} attached to other worlds (r = {} / {})",
+                    c.demo_r, c.exec_r, demo.r, exec.r
+                ),
+                scene: demo.scene_id.clone(),
+            });
+        }
+        Ok(Sampler {
+            demo,
+            planner: self.planner,
+            exec,
+            config: c,
+            demo_field: self.demo_field,
+            exec_field: self.exec_field,
+        })
+    }
+}
+
 /// Samples episodes of one configuration on a demonstration world and an
 /// execution world (the same world when the variants are equal). Holds the
 /// reusable cost fields; after [`Sampler::sample`], [`Sampler::exec_field`]
@@ -470,6 +509,20 @@ impl<'a> Sampler<'a> {
     /// The configuration.
     pub fn config(&self) -> &EpisodeConfig {
         &self.config
+    }
+
+    /// The sampler without its worlds' borrows (its planning world and
+    /// cost fields kept), to sample on later with [`SamplerParts::attach`]:
+    /// for a caller that samples episode after episode across calls (an
+    /// environment object) without building the planning world each time.
+    pub fn detach(self) -> SamplerParts {
+        SamplerParts {
+            planner: self.planner,
+            config: self.config,
+            scene_hash: self.demo.scene_hash,
+            demo_field: self.demo_field,
+            exec_field: self.exec_field,
+        }
     }
 
     /// The execution world's cost field of the last sampled episode's goal.

@@ -56,8 +56,8 @@ pub mod world;
 
 pub use action::{Action, ActionMask, STEP, TURN};
 pub use episode::{
-    ClearanceBucket, Episode, EpisodeConfig, Reference, SampleStats, Sampler, Task, default_steps,
-    homing_actions, homing_poses,
+    ClearanceBucket, Episode, EpisodeConfig, Reference, SampleStats, Sampler, SamplerParts, Task,
+    default_steps, homing_actions, homing_poses,
 };
 pub use error::SimError;
 pub use expert::{CostField, Expert, GOAL_RADIUS, LatticeState, UNREACHABLE};

@@ -22,7 +22,7 @@ use rpf_core::{ImageSize, Pose};
 use rpf_scenes::{Camera, Frame, Renderer, Scene};
 
 use crate::action::Action;
-use crate::episode::Episode;
+use crate::episode::{Episode, MemorySpec};
 use crate::error::SimError;
 use crate::expert::CostField;
 use crate::rollout::{Rollout, SimState, run_episode};
@@ -83,6 +83,13 @@ impl Memory {
             renderer.render(p, camera, frame);
             ref_images.extend_from_slice(&frame.rgb);
         }
+        Memory::of_views(&m, size, ref_images)
+    }
+
+    /// The memory of an episode's [`MemorySpec`] with its views already
+    /// rendered (`ref_images`: `[J, H, W, 3]` at `size`, the views at
+    /// `spec.view_poses`), e.g. given back by an environment.
+    pub fn of_views(m: &MemorySpec, size: ImageSize, ref_images: Vec<u8>) -> Memory {
         let codes = |a: &[Action]| a.iter().map(|a| a.code()).collect::<Vec<u8>>();
         Memory {
             size,

@@ -42,7 +42,7 @@ pub mod servoing;
 pub use expert::ExpertEval;
 pub use open_loop::OpenLoop;
 pub use reconstruct::{ReconstructConfig, ReconstructPolicy};
-pub use rpf::{RpfPolicy, StopRule};
+pub use rpf::{RpfActor, RpfPolicy, StopRule};
 pub use servoing::{ServoingConfig, ServoingPolicy};
 
 /// The policies that can be evaluated, by the name results carry.

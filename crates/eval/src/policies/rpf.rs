@@ -187,28 +187,71 @@ pub fn memory_batch(m: &Memory) -> Result<MemoryBatch, rpf_model::ModelError> {
     Ok(b)
 }
 
-struct RpfActor<'a> {
-    policy: &'a RpfPolicy,
+/// One episode of the policy: the network with the episode's memory
+/// encoded, and the GRU state and pointer it carries from step to step.
+/// [`Policy::begin`] gives one that borrows the policy's network;
+/// [`RpfPolicy::episode`] one that owns it (for a caller that keeps it
+/// across calls, such as the Python package).
+#[derive(Debug)]
+pub struct RpfActor<'a> {
     controller: Controller<'a>,
+    stop: StopRule,
+    name: String,
     /// The policy has stopped (a latching stop rule and a stay taken).
     stopped: bool,
 }
 
-impl Actor for RpfActor<'_> {
-    fn act(&mut self, obs: &Observation<'_>) -> Result<Action, PolicyError> {
+impl RpfActor<'_> {
+    /// The action at the current view (`image`, RGB u8 H x W x 3) after
+    /// `previous`, the action executed before it (None at the first step).
+    pub fn act_on(
+        &mut self,
+        image: &[u8],
+        previous: Option<Action>,
+    ) -> Result<Action, PolicyError> {
         if self.stopped {
             return Ok(Action::Stay);
         }
-        let previous = obs.previous.map(|a| [a.code()]);
+        let fail = |e: rpf_model::ModelError| PolicyError::new(self.name.clone(), e);
+        let previous = previous.map(|a| [a.code()]);
         let out = self
             .controller
-            .step(&obs.image.rgb, previous.as_ref().map(|p| &p[..]))
-            .map_err(|e| self.policy.error(e))?;
-        let stop = self.policy.stop;
-        let code = stop.choose(&out.probabilities[..4], out.greedy_action(0));
-        let action = Action::from_code(code).map_err(|e| self.policy.error(e))?;
-        self.stopped = stop.latch && action == Action::Stay;
+            .step(image, previous.as_ref().map(|p| &p[..]))
+            .map_err(fail)?;
+        let code = self
+            .stop
+            .choose(&out.probabilities[..4], out.greedy_action(0));
+        let action = Action::from_code(code).map_err(|e| PolicyError::new(self.name.clone(), e))?;
+        self.stopped = self.stop.latch && action == Action::Stay;
         Ok(action)
+    }
+}
+
+impl Actor for RpfActor<'_> {
+    fn act(&mut self, obs: &Observation<'_>) -> Result<Action, PolicyError> {
+        self.act_on(&obs.image.rgb, obs.previous)
+    }
+}
+
+impl RpfPolicy {
+    /// An episode of the policy on `memory` that owns a clone of the
+    /// network (the weights are shared, not copied).
+    pub fn episode(&self, memory: &Memory) -> Result<RpfActor<'static>, PolicyError> {
+        self.image_size()
+            .expect("the model", memory.size)
+            .map_err(|e| self.error(e))?;
+        let batch = memory_batch(memory).map_err(|e| self.error(e))?;
+        let controller = self
+            .model
+            .clone()
+            .into_controller(&batch)
+            .map_err(|e| self.error(e))?;
+        Ok(RpfActor {
+            controller,
+            stop: self.stop,
+            name: self.name(),
+            stopped: false,
+        })
     }
 }
 
@@ -243,8 +286,9 @@ impl Policy for RpfPolicy {
         let memory = memory_batch(ctx.memory).map_err(|e| self.error(e))?;
         let controller = self.model.controller(&memory).map_err(|e| self.error(e))?;
         Ok(Box::new(RpfActor {
-            policy: self,
             controller,
+            stop: self.stop,
+            name: self.name(),
             stopped: false,
         }))
     }

@@ -257,6 +257,25 @@ fn a_detached_run_and_a_resumed_expert_step_on_as_if_never_parted() {
 }
 
 #[test]
+fn a_detached_sampler_samples_on_as_a_new_one() {
+    let world = house_world(0.5);
+    let cfg = EpisodeConfig::base(Task::Follow);
+    let mut parts = Sampler::new(world, world, cfg).unwrap().detach();
+    for seed in 0..6 {
+        let mut fresh = Sampler::new(world, world, cfg).unwrap();
+        let (want, _) = fresh.sample(seed).unwrap();
+        let mut kept = parts.attach(world, world).unwrap();
+        let (got, _) = kept.sample(seed).unwrap();
+        assert_eq!(got, want, "seed {seed}");
+        assert_eq!(kept.exec_field().max_cost(), fresh.exec_field().max_cost());
+        parts = kept.detach();
+    }
+    // Attached to another variant of the house, it refuses.
+    let err = parts.attach(world, house_world(0.7)).unwrap_err();
+    assert!(err.to_string().contains("other worlds"), "{err}");
+}
+
+#[test]
 fn episodes_refuse_other_worlds() {
     let ep = sample(Task::Follow, ClearanceBucket::Far, 0.5, 0);
     let other = room(6.0, 6.0, &[]);
