@@ -127,7 +127,7 @@ test: lint
 PY_VENV := $(abspath $(or $(CARGO_TARGET_DIR),target))/py-venv
 python:
 	test -x $(PY_VENV)/bin/python || python3 -m venv $(PY_VENV)
-	$(PY_VENV)/bin/pip install -q "maturin>=1.8,<2" "numpy>=1.21" "gymnasium>=1.0" "pytest>=8"
+	$(PY_VENV)/bin/pip install -q "maturin>=1.8,<2" "numpy>=1.21" "gymnasium>=1.1" "pytest>=8"
 	cd python && VIRTUAL_ENV=$(PY_VENV) PATH="$(PY_VENV)/bin:$$PATH" \
 		CARGO_TARGET_DIR=$(abspath $(or $(CARGO_TARGET_DIR),target)) maturin develop --release --locked
 

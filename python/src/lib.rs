@@ -9,18 +9,21 @@
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
-use numpy::{PyArray1, PyArrayMethods};
+use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray1, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
+use rpf_core::Stream;
 use rpf_eval::manifest::EvalManifest;
 use rpf_eval::{resolve, run};
 use rpf_scenes::{Camera, Frame, Renderer, Scene, load_scene};
 use rpf_sim::action::Action;
-use rpf_sim::episode::{ClearanceBucket, Episode, EpisodeConfig, Sampler, Task, default_steps};
+use rpf_sim::episode::{
+    ClearanceBucket, Episode, EpisodeConfig, Sampler, SamplerParts, Task, default_steps,
+};
 use rpf_sim::metrics::{BootstrapConfig, EpisodeMetrics};
 use rpf_sim::policy::{Actor, EpisodeContext, Memory, Observation, Policy, PolicyError};
-use rpf_sim::rollout::{ExpertPolicy, Simulator};
+use rpf_sim::rollout::{Detached, ExpertPolicy, Simulator};
 use rpf_sim::world::World;
 use rpf_sim::{CostField, GeodesicField};
 
@@ -52,6 +55,29 @@ enum Source {
     },
 }
 
+/// Where an environment puts the episode's memory (the reference images,
+/// actions and poses, which never change within an episode).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum MemoryMode {
+    /// In every observation (`memory_images`, `memory_actions`,
+    /// `memory_poses`), as a plain Gymnasium observation.
+    Observation,
+    /// Once per episode, in the info of the reset (or auto-reset) that
+    /// starts it; observations hold the current view only.
+    Reset,
+}
+
+fn parse_memory(memory: &str) -> PyResult<MemoryMode> {
+    match memory {
+        "observation" => Ok(MemoryMode::Observation),
+        "reset" => Ok(MemoryMode::Reset),
+        m => Err(value(format!(
+            "memory={m:?}: expected \"observation\" (every observation holds the memory) \
+             or \"reset\" (the memory once per episode, in the reset's info)"
+        ))),
+    }
+}
+
 /// The episode being run.
 struct Current {
     episode: Episode,
@@ -59,17 +85,24 @@ struct Current {
     field: CostField,
     geodesic: GeodesicField,
     memory: Memory,
-    actions: Vec<Action>,
+    /// The run so far, apart from its world (stepped on, never replayed).
+    run: Detached,
+    /// The evaluation expert's tie stream after the poses visited so far.
+    ties: Stream,
+    /// The evaluation expert's action at the current pose.
+    expert_action: u8,
 }
 
 /// The outcome of a step, in Rust values.
 struct Snapshot {
     state: rpf_sim::SimState,
-    good: Vec<bool>,
+    good: [bool; 4],
     expert_action: u8,
     metrics: Option<EpisodeMetrics>,
     image: Vec<u8>,
     done: bool,
+    /// The episode started at this call (a reset or an auto-reset).
+    fresh: bool,
 }
 
 /// The memory as the dict entries `memory_images` (J x H x W x 3),
@@ -105,6 +138,9 @@ struct Env {
     worlds: BTreeMap<(String, u32), (World, Renderer)>,
     current: Option<Current>,
     frame: Frame,
+    memory_mode: MemoryMode,
+    /// The sampler of a scene source, between episodes.
+    sampler: Option<SamplerParts>,
 }
 
 impl Env {
@@ -150,37 +186,24 @@ impl Env {
             .ok_or_else(|| PyRuntimeError::new_err("call reset() before step()"))
     }
 
-    /// Replay the episode's actions so far (the simulator is a pure
-    /// function of the episode and the actions): the state after them, the
-    /// roll-out, and the expert's action at every pose visited (the tie
-    /// stream the evaluation's expert uses).
-    fn replay(&self) -> PyResult<(rpf_sim::SimState, rpf_sim::Rollout, Vec<Action>)> {
-        let cur = self.current()?;
-        let (world, _) = &self.worlds[&cur.exec_key];
-        let mut sim = Simulator::for_episode(world, &cur.episode).map_err(runtime)?;
-        for &a in &cur.actions {
-            sim.step(a);
-        }
-        let rollout = sim.rollout().clone();
-        let expert = world.expert(&cur.field).map_err(runtime)?;
-        let mut policy = ExpertPolicy::new(expert, cur.episode.noise_seed);
-        let experts = rollout.poses.iter().map(|p| policy.act(p)).collect();
-        Ok((*sim.state(), rollout, experts))
-    }
-
-    /// The state after the actions so far, rendered and labelled, without
-    /// the GIL: what a step returns.
-    fn snapshot(&mut self) -> Result<Snapshot, String> {
-        let (state, rollout, experts) = self.replay().map_err(|e| e.to_string())?;
+    /// The current state, rendered and labelled, without the GIL: what a
+    /// step returns (`fresh`: the episode started at this call).
+    fn snapshot(&mut self, fresh: bool) -> Result<Snapshot, String> {
         let cur = self.current.as_ref().ok_or("call reset() before step()")?;
         let (world, renderer) = &self.worlds[&cur.exec_key];
         let expert = world.expert(&cur.field).map_err(|e| e.to_string())?;
+        let state = *cur.run.state();
         let good = expert.good_actions(&state.pose);
-        let done = cur.actions.len() >= cur.episode.t as usize;
+        let done = state.t >= cur.episode.t as usize;
         let metrics = if done {
             Some(
-                EpisodeMetrics::of_rollout(world, &cur.geodesic, &cur.episode.start, &rollout)
-                    .map_err(|e| e.to_string())?,
+                EpisodeMetrics::of_rollout(
+                    world,
+                    &cur.geodesic,
+                    &cur.episode.start,
+                    cur.run.rollout(),
+                )
+                .map_err(|e| e.to_string())?,
             )
         } else {
             None
@@ -188,13 +211,12 @@ impl Env {
         renderer.render(&state.pose, &self.camera, &mut self.frame);
         Ok(Snapshot {
             state,
-            good: (0..4u8)
-                .map(|c| Action::from_code(c).is_ok_and(|a| good.contains(a)))
-                .collect(),
-            expert_action: experts.last().map_or(0, |a| a.code()),
+            good: [0u8, 1, 2, 3].map(|c| Action::from_code(c).is_ok_and(|a| good.contains(a))),
+            expert_action: cur.expert_action,
             metrics,
             image: self.frame.rgb.clone(),
             done,
+            fresh,
         })
     }
 
@@ -207,8 +229,19 @@ impl Env {
         let cur = self.current()?;
         let (h, w) = (self.camera.height as usize, self.camera.width as usize);
         let info = self.info_py(py, &snap)?;
-        let obs = memory_dict(py, &cur.memory, h, w)?;
-        obs.del_item("homing")?;
+        let obs = match self.memory_mode {
+            MemoryMode::Observation => {
+                let obs = memory_dict(py, &cur.memory, h, w)?;
+                obs.del_item("homing")?;
+                obs
+            }
+            MemoryMode::Reset => {
+                if snap.fresh {
+                    info.update(memory_dict(py, &cur.memory, h, w)?.as_mapping())?;
+                }
+                PyDict::new(py)
+            }
+        };
         obs.set_item(
             "image",
             PyArray1::from_vec(py, snap.image).reshape([h, w, 3])?,
@@ -225,14 +258,16 @@ impl Env {
         info.set_item("pose", (state.pose.x, state.pose.y, state.pose.theta))?;
         info.set_item("collided", state.collided)?;
         info.set_item("collisions", state.collisions)?;
-        info.set_item("good_actions", snap.good.clone())?;
+        info.set_item("good_actions", snap.good.to_vec())?;
         info.set_item("expert_action", snap.expert_action)?;
         info.set_item("homing", cur.memory.homing)?;
         info.set_item("scene", cur.episode.scene_id.clone())?;
-        info.set_item(
-            "episode",
-            serde_json::to_string(&cur.episode).map_err(runtime)?,
-        )?;
+        if self.memory_mode == MemoryMode::Observation || snap.fresh {
+            info.set_item(
+                "episode_spec",
+                serde_json::to_string(&cur.episode).map_err(runtime)?,
+            )?;
+        }
         if let Some(m) = &snap.metrics {
             info.set_item("metrics", serde_json::to_string(m).map_err(runtime)?)?;
         }
@@ -243,12 +278,18 @@ impl Env {
         &mut self,
         py: Python<'py>,
     ) -> PyResult<(Bound<'py, PyDict>, Bound<'py, PyDict>, bool)> {
-        let snap = self.snapshot().map_err(runtime)?;
+        let snap = self.snapshot(true).map_err(runtime)?;
         self.to_py(py, snap)
     }
 
     /// Sample or pick the episode of `seed` / `index` (no GIL needed).
-    fn next_episode(&mut self, seed: u64, index: Option<usize>) -> Result<Episode, String> {
+    /// With a sampled episode, the execution world's cost field of its goal
+    /// (the sampler's, which `start` then need not search again).
+    fn next_episode(
+        &mut self,
+        seed: u64,
+        index: Option<usize>,
+    ) -> Result<(Episode, Option<CostField>), String> {
         match &self.source {
             Source::Scene { scene, config } => {
                 let id = scene.meta.id.clone();
@@ -259,9 +300,18 @@ impl Env {
                 let ek = self
                     .ensure_world(&id, config.exec_r)
                     .map_err(|e| e.to_string())?;
-                let mut sampler = Sampler::new(&self.worlds[&dk].0, &self.worlds[&ek].0, config)
-                    .map_err(|e| e.to_string())?;
-                Ok(sampler.sample(seed).map_err(|e| e.to_string())?.0)
+                let (demo, exec) = (&self.worlds[&dk].0, &self.worlds[&ek].0);
+                // The sampler (its planning world and fields) is kept
+                // from one episode to the next.
+                let mut sampler = match self.sampler.take() {
+                    Some(parts) => parts.attach(demo, exec),
+                    None => Sampler::new(demo, exec, config),
+                }
+                .map_err(|e| e.to_string())?;
+                let sampled = sampler.sample(seed);
+                let field = sampled.is_ok().then(|| sampler.exec_field().clone());
+                self.sampler = Some(sampler.detach());
+                Ok((sampled.map_err(|e| e.to_string())?.0, field))
             }
             Source::Manifest { manifest, .. } => {
                 let n = manifest.episodes.len();
@@ -273,7 +323,7 @@ impl Env {
                     .episodes
                     .get(i)
                     .ok_or_else(|| format!("episode {i} of {n}"))?;
-                Ok(e.episode.clone())
+                Ok((e.episode.clone(), None))
             }
         }
     }
@@ -281,21 +331,48 @@ impl Env {
     /// Execute one action (no GIL needed).
     fn advance(&mut self, action: u8) -> Result<Snapshot, String> {
         let a = Action::from_code(action).map_err(|e| e.to_string())?;
-        let cur = self.current.as_mut().ok_or("call reset() before step()")?;
-        if cur.actions.len() >= cur.episode.t as usize {
+        let Current {
+            episode,
+            exec_key,
+            field,
+            run,
+            ties,
+            expert_action,
+            ..
+        } = self.current.as_mut().ok_or("call reset() before step()")?;
+        if run.state().t >= episode.t as usize {
             return Err("the episode is over; call reset() first".into());
         }
-        cur.actions.push(a);
-        self.snapshot()
+        let (world, _) = &self.worlds[exec_key];
+        run.step(world, a);
+        let mut expert = ExpertPolicy::resume(
+            world.expert(field).map_err(|e| e.to_string())?,
+            ties.clone(),
+        );
+        *expert_action = expert.act(&run.state().pose).code();
+        *ties = expert.into_ties();
+        self.snapshot(false)
     }
 
-    fn start(&mut self, episode: Episode) -> PyResult<()> {
+    fn start(&mut self, (episode, field): (Episode, Option<CostField>)) -> PyResult<()> {
         let demo_key = self.ensure_world(&episode.scene_id, episode.demo_r)?;
         let exec_key = self.ensure_world(&episode.scene_id, episode.exec_r)?;
         let goal = (episode.goal.x, episode.goal.y);
         let (exec, _) = &self.worlds[&exec_key];
-        let field = exec.cost_field(goal).map_err(runtime)?;
+        let field = match field {
+            Some(f) => f,
+            None => exec.cost_field(goal).map_err(runtime)?,
+        };
         let geodesic = exec.geodesic_field(goal).map_err(runtime)?;
+        let run = Simulator::for_episode(exec, &episode)
+            .map_err(runtime)?
+            .detach();
+        // The evaluation expert's tie stream, as `rpf eval run`'s expert
+        // draws it: one action per pose visited.
+        let mut expert =
+            ExpertPolicy::new(exec.expert(&field).map_err(runtime)?, episode.noise_seed);
+        let expert_action = expert.act(&run.state().pose).code();
+        let ties = expert.into_ties();
         let (_, demo_renderer) = &self.worlds[&demo_key];
         let memory = Memory::render(&episode, demo_renderer, &self.camera, &mut self.frame);
         self.current = Some(Current {
@@ -304,7 +381,9 @@ impl Env {
             field,
             geodesic,
             memory,
-            actions: Vec::new(),
+            run,
+            ties,
+            expert_action,
         });
         Ok(())
     }
@@ -318,7 +397,7 @@ fn parse_task(task: &str) -> PyResult<Task> {
 impl Env {
     /// An environment that samples episodes on the scene in `scene_dir`.
     #[new]
-    #[pyo3(signature = (scene_dir, task = "follow", j = 30, t = None, noise = 0.2, bucket = "far", demo_r = 0.5, exec_r = 0.5, size = 64))]
+    #[pyo3(signature = (scene_dir, task = "follow", j = 30, t = None, noise = 0.2, bucket = "far", demo_r = 0.5, exec_r = 0.5, size = 64, memory = "observation"))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         scene_dir: PathBuf,
@@ -330,7 +409,9 @@ impl Env {
         demo_r: f64,
         exec_r: f64,
         size: u32,
+        memory: &str,
     ) -> PyResult<Self> {
+        let memory_mode = parse_memory(memory)?;
         let scene = load_scene(&scene_dir).map_err(value)?;
         let config = EpisodeConfig {
             task: parse_task(task)?,
@@ -355,14 +436,17 @@ impl Env {
             camera,
             worlds: BTreeMap::new(),
             current: None,
+            memory_mode,
+            sampler: None,
         })
     }
 
     /// An environment over the episodes of a frozen eval manifest (scenes
     /// found or regenerated under `scenes_root`, checked by hash).
     #[staticmethod]
-    #[pyo3(signature = (manifest, scenes_root = PathBuf::from("datasets/scenes")))]
-    fn from_manifest(manifest: PathBuf, scenes_root: PathBuf) -> PyResult<Self> {
+    #[pyo3(signature = (manifest, scenes_root = PathBuf::from("datasets/scenes"), memory = "observation"))]
+    fn from_manifest(manifest: PathBuf, scenes_root: PathBuf, memory: &str) -> PyResult<Self> {
+        let memory_mode = parse_memory(memory)?;
         let m = EvalManifest::read(&manifest).map_err(value)?;
         let scenes = resolve::resolve_all(&m, &scenes_root, &manifest).map_err(value)?;
         let camera = m.camera.clone();
@@ -375,6 +459,8 @@ impl Env {
             camera,
             worlds: BTreeMap::new(),
             current: None,
+            memory_mode,
+            sampler: None,
         })
     }
 
@@ -450,14 +536,28 @@ struct VecEnv {
     seeds: Vec<(u64, u64)>,
     done: Vec<bool>,
     pool: rayon::ThreadPool,
+    memory_mode: MemoryMode,
 }
 
 fn episode_seed(base: u64, env: usize, count: u64) -> u64 {
     rpf_core::Stream::derive("rpf-py vector env seeds v1", &[base, env as u64, count]).next_u64()
 }
 
+/// What one call of the vector environment gives back to Python: batched
+/// observations, infos of arrays (Gymnasium's layout, masks added on the
+/// Python side), rewards, terminations, and for the few environments that
+/// started or ended an episode at this call, (index, episode JSON or None,
+/// metrics JSON or None).
+type Batch<'py> = (
+    Bound<'py, PyDict>,
+    Bound<'py, PyDict>,
+    Bound<'py, PyArray1<f32>>,
+    Bound<'py, PyArray1<bool>>,
+    Vec<(usize, Option<String>, Option<String>)>,
+);
+
 impl VecEnv {
-    fn with(envs: Vec<Env>, threads: Option<usize>) -> PyResult<Self> {
+    fn with(envs: Vec<Env>, threads: Option<usize>, memory_mode: MemoryMode) -> PyResult<Self> {
         if envs.is_empty() {
             return Err(value("a vector environment needs at least one environment"));
         }
@@ -471,69 +571,153 @@ impl VecEnv {
             seeds: vec![(0, 0); n],
             done: vec![false; n],
             pool,
+            memory_mode,
         })
     }
 
-    /// Batch the snapshots: observations stacked (memories padded to the
-    /// largest J), infos as a list of dicts.
-    #[allow(clippy::type_complexity)]
-    fn batch<'py>(
+    fn jmax(&self) -> usize {
+        self.envs
+            .iter()
+            .map(|e| e.max_memory_len())
+            .max()
+            .unwrap_or(0)
+    }
+
+    /// The memories of the environments in `which` stacked as
+    /// `memory_images` (n x J x H x W x 3), `memory_actions` (n x J) and
+    /// `memory_poses` (n x J x 3), padded with zeros to the largest J, into
+    /// `d`; zeros for the others.
+    fn stack_memories(
         &self,
-        py: Python<'py>,
-        snaps: Vec<Snapshot>,
-    ) -> PyResult<(Bound<'py, PyDict>, Vec<Bound<'py, PyDict>>, Vec<bool>)> {
+        py: Python<'_>,
+        d: &Bound<'_, PyDict>,
+        which: &[bool],
+    ) -> PyResult<()> {
         let (h, w) = (
             self.envs[0].camera.height as usize,
             self.envs[0].camera.width as usize,
         );
-        let n = snaps.len();
-        let jmax = self
-            .envs
-            .iter()
-            .map(|e| e.max_memory_len())
-            .max()
-            .unwrap_or(0);
-        let mut images = Vec::with_capacity(n * h * w * 3);
-        let mut mem_images = vec![0u8; n * jmax * h * w * 3];
+        let (n, jmax, il) = (self.envs.len(), self.jmax(), h * w * 3);
+        let mut mem_images = vec![0u8; n * jmax * il];
         let mut mem_actions = vec![0u8; n * jmax];
         let mut mem_poses = vec![0f32; n * jmax * 3];
-        let mut lens = Vec::with_capacity(n);
-        let mut infos = Vec::with_capacity(n);
-        let mut dones = Vec::with_capacity(n);
-        for (i, (env, snap)) in self.envs.iter().zip(snaps).enumerate() {
+        for (i, env) in self.envs.iter().enumerate() {
+            if !which[i] {
+                continue;
+            }
             let m = &env.current()?.memory;
             let j = m.len().min(jmax);
-            let il = h * w * 3;
             mem_images[i * jmax * il..(i * jmax + j) * il].copy_from_slice(&m.ref_images[..j * il]);
             mem_actions[i * jmax..i * jmax + j].copy_from_slice(&m.path_actions[..j]);
             for (k, p) in m.path_poses.iter().take(j).enumerate() {
                 mem_poses[(i * jmax + k) * 3..(i * jmax + k) * 3 + 3].copy_from_slice(p);
             }
-            lens.push(j);
+        }
+        d.set_item(
+            "memory_images",
+            PyArray1::from_vec(py, mem_images).reshape([n, jmax, h, w, 3])?,
+        )?;
+        d.set_item(
+            "memory_actions",
+            PyArray1::from_vec(py, mem_actions).reshape([n, jmax])?,
+        )?;
+        d.set_item(
+            "memory_poses",
+            PyArray1::from_vec(py, mem_poses).reshape([n, jmax, 3])?,
+        )?;
+        Ok(())
+    }
+
+    /// Batch the snapshots: observations stacked, infos as arrays with the
+    /// environments along the first axis.
+    fn batch<'py>(&mut self, py: Python<'py>, snaps: Vec<Snapshot>) -> PyResult<Batch<'py>> {
+        let (h, w) = (
+            self.envs[0].camera.height as usize,
+            self.envs[0].camera.width as usize,
+        );
+        let n = snaps.len();
+        let mut images = Vec::with_capacity(n * h * w * 3);
+        let mut t = Vec::with_capacity(n);
+        let mut pose = Vec::with_capacity(n * 3);
+        let mut collided = Vec::with_capacity(n);
+        let mut collisions = Vec::with_capacity(n);
+        let mut good = Vec::with_capacity(n * 4);
+        let mut expert_action = Vec::with_capacity(n);
+        let mut homing = Vec::with_capacity(n);
+        let mut memory_len = Vec::with_capacity(n);
+        let mut scene = Vec::with_capacity(n);
+        let mut rewards = Vec::with_capacity(n);
+        let mut dones = Vec::with_capacity(n);
+        let mut fresh = Vec::with_capacity(n);
+        let mut events = Vec::new();
+        let jmax = self.jmax();
+        for (i, (env, snap)) in self.envs.iter().zip(&snaps).enumerate() {
+            let cur = env.current()?;
             images.extend_from_slice(&snap.image);
+            t.push(snap.state.t as i64);
+            pose.extend([snap.state.pose.x, snap.state.pose.y, snap.state.pose.theta]);
+            collided.push(snap.state.collided);
+            collisions.push(snap.state.collisions);
+            good.extend(snap.good);
+            expert_action.push(snap.expert_action);
+            homing.push(cur.memory.homing);
+            memory_len.push(cur.memory.len().min(jmax) as i64);
+            scene.push(cur.episode.scene_id.clone());
+            rewards.push(f32::from(u8::from(
+                snap.metrics.as_ref().is_some_and(|m| m.success),
+            )));
             dones.push(snap.done);
-            let info = env.info_py(py, &snap)?;
-            info.set_item("memory_len", j)?;
-            infos.push(info);
+            fresh.push(snap.fresh);
+            if snap.fresh || snap.metrics.is_some() {
+                let episode = snap
+                    .fresh
+                    .then(|| serde_json::to_string(&cur.episode))
+                    .transpose()
+                    .map_err(runtime)?;
+                let metrics = snap
+                    .metrics
+                    .as_ref()
+                    .map(serde_json::to_string)
+                    .transpose()
+                    .map_err(runtime)?;
+                events.push((i, episode, metrics));
+            }
         }
         let obs = PyDict::new(py);
         obs.set_item(
             "image",
             PyArray1::from_vec(py, images).reshape([n, h, w, 3])?,
         )?;
-        obs.set_item(
-            "memory_images",
-            PyArray1::from_vec(py, mem_images).reshape([n, jmax, h, w, 3])?,
+        let info = PyDict::new(py);
+        info.set_item("t", PyArray1::from_vec(py, t))?;
+        info.set_item("pose", PyArray1::from_vec(py, pose).reshape([n, 3])?)?;
+        info.set_item("collided", PyArray1::from_vec(py, collided))?;
+        info.set_item("collisions", PyArray1::from_vec(py, collisions))?;
+        info.set_item(
+            "good_actions",
+            PyArray1::from_vec(py, good).reshape([n, 4])?,
         )?;
-        obs.set_item(
-            "memory_actions",
-            PyArray1::from_vec(py, mem_actions).reshape([n, jmax])?,
-        )?;
-        obs.set_item(
-            "memory_poses",
-            PyArray1::from_vec(py, mem_poses).reshape([n, jmax, 3])?,
-        )?;
-        Ok((obs, infos, dones))
+        info.set_item("expert_action", PyArray1::from_vec(py, expert_action))?;
+        info.set_item("homing", PyArray1::from_vec(py, homing))?;
+        info.set_item("memory_len", PyArray1::from_vec(py, memory_len))?;
+        info.set_item("scene", scene)?;
+        match self.memory_mode {
+            MemoryMode::Observation => self.stack_memories(py, &obs, &vec![true; n])?,
+            MemoryMode::Reset => {
+                if fresh.iter().any(|&f| f) {
+                    self.stack_memories(py, &info, &fresh)?;
+                    info.set_item("_memory", PyArray1::from_vec(py, fresh))?;
+                }
+            }
+        }
+        self.done = dones.clone();
+        Ok((
+            obs,
+            info,
+            PyArray1::from_vec(py, rewards),
+            PyArray1::from_vec(py, dones),
+            events,
+        ))
     }
 }
 
@@ -543,7 +727,7 @@ impl VecEnv {
     /// arguments of `Env`), stepped on `threads` threads (default: all
     /// cores).
     #[new]
-    #[pyo3(signature = (n, scene_dir, task = "follow", j = 30, t = None, noise = 0.2, bucket = "far", demo_r = 0.5, exec_r = 0.5, size = 64, threads = None))]
+    #[pyo3(signature = (n, scene_dir, task = "follow", j = 30, t = None, noise = 0.2, bucket = "far", demo_r = 0.5, exec_r = 0.5, size = 64, threads = None, memory = "observation"))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         n: usize,
@@ -557,7 +741,9 @@ impl VecEnv {
         exec_r: f64,
         size: u32,
         threads: Option<usize>,
+        memory: &str,
     ) -> PyResult<Self> {
+        let mode = parse_memory(memory)?;
         let envs = (0..n)
             .map(|_| {
                 Env::new(
@@ -570,25 +756,28 @@ impl VecEnv {
                     demo_r,
                     exec_r,
                     size,
+                    memory,
                 )
             })
             .collect::<PyResult<Vec<_>>>()?;
-        VecEnv::with(envs, threads)
+        VecEnv::with(envs, threads, mode)
     }
 
     /// `n` environments over the episodes of a frozen manifest.
     #[staticmethod]
-    #[pyo3(signature = (n, manifest, scenes_root = PathBuf::from("datasets/scenes"), threads = None))]
+    #[pyo3(signature = (n, manifest, scenes_root = PathBuf::from("datasets/scenes"), threads = None, memory = "observation"))]
     fn from_manifest(
         n: usize,
         manifest: PathBuf,
         scenes_root: PathBuf,
         threads: Option<usize>,
+        memory: &str,
     ) -> PyResult<Self> {
+        let mode = parse_memory(memory)?;
         let envs = (0..n)
-            .map(|_| Env::from_manifest(manifest.clone(), scenes_root.clone()))
+            .map(|_| Env::from_manifest(manifest.clone(), scenes_root.clone(), memory))
             .collect::<PyResult<Vec<_>>>()?;
-        VecEnv::with(envs, threads)
+        VecEnv::with(envs, threads, mode)
     }
 
     /// Number of environments.
@@ -603,15 +792,22 @@ impl VecEnv {
         self.pool.current_num_threads()
     }
 
+    /// The largest memory length J of the episodes.
+    #[getter]
+    fn max_memory_len(&self) -> usize {
+        self.jmax()
+    }
+
+    /// Image side in pixels.
+    #[getter]
+    fn image_size(&self) -> (u32, u32) {
+        self.envs[0].image_size()
+    }
+
     /// Start every environment: environment i's episodes come from seeds
     /// derived from (`seed`, i, episode count), or for a manifest from
-    /// episode index i, i + n, ... Returns (observations, infos).
-    #[allow(clippy::type_complexity)]
-    fn reset<'py>(
-        &mut self,
-        py: Python<'py>,
-        seed: u64,
-    ) -> PyResult<(Bound<'py, PyDict>, Vec<Bound<'py, PyDict>>)> {
+    /// episode index i, i + n, ... Returns what `step` returns.
+    fn reset<'py>(&mut self, py: Python<'py>, seed: u64) -> PyResult<Batch<'py>> {
         let n = self.envs.len();
         self.seeds.iter_mut().for_each(|s| *s = (seed, 0));
         let seeds = self.seeds.clone();
@@ -628,44 +824,38 @@ impl VecEnv {
                             .then(|| (i + n * count as usize) % env.num_episodes());
                         let ep = env.next_episode(episode_seed(base, i, count), index)?;
                         env.start(ep).map_err(|e| e.to_string())?;
-                        env.snapshot()
+                        env.snapshot(true)
                     })
                     .collect::<Result<Vec<_>, String>>()
             })
         });
         let snaps = snaps.map_err(runtime)?;
         self.seeds.iter_mut().for_each(|s| s.1 += 1);
-        self.done = vec![false; n];
-        let (obs, infos, _) = self.batch(py, snaps)?;
-        Ok((obs, infos))
+        self.batch(py, snaps)
     }
 
     /// Step every environment with its action (an environment whose
     /// episode ended at the last call starts its next one instead).
-    /// Returns (observations, rewards, terminated, infos).
-    #[allow(clippy::type_complexity)]
+    /// Returns (observations, infos, rewards, terminated, events).
     fn step<'py>(
         &mut self,
         py: Python<'py>,
-        actions: Vec<u8>,
-    ) -> PyResult<(
-        Bound<'py, PyDict>,
-        Vec<f32>,
-        Vec<bool>,
-        Vec<Bound<'py, PyDict>>,
-    )> {
+        actions: PyReadonlyArray1<'py, i64>,
+    ) -> PyResult<Batch<'py>> {
         let n = self.envs.len();
+        let actions = actions.as_slice().map_err(value)?;
         if actions.len() != n {
             return Err(value(format!(
                 "{} actions for {n} environments",
                 actions.len()
             )));
         }
-        if let Some(a) = actions.iter().find(|&&a| a > 3) {
+        if let Some(a) = actions.iter().find(|&&a| !(0..=3).contains(&a)) {
             return Err(value(format!(
                 "invalid action code {a}: expected 0 stay, 1 left, 2 right or 3 forward"
             )));
         }
+        let actions: Vec<u8> = actions.iter().map(|&a| a as u8).collect();
         let seeds = self.seeds.clone();
         let done = self.done.clone();
         let pool = &self.pool;
@@ -683,7 +873,7 @@ impl VecEnv {
                                 .then(|| (i + n * count as usize) % env.num_episodes());
                             let ep = env.next_episode(episode_seed(base, i, count), index)?;
                             env.start(ep).map_err(|e| e.to_string())?;
-                            env.snapshot()
+                            env.snapshot(true)
                         } else {
                             env.advance(a)
                         }
@@ -697,14 +887,166 @@ impl VecEnv {
                 s.1 += 1;
             }
         }
-        let rewards: Vec<f32> = snaps
-            .iter()
-            .map(|s| f32::from(u8::from(s.metrics.is_some_and(|m| m.success))))
-            .collect();
-        let (obs, infos, dones) = self.batch(py, snaps)?;
-        self.done = dones.clone();
-        Ok((obs, rewards, dones, infos))
+        self.batch(py, snaps)
     }
+}
+
+/// Frames per second of the bare renderer on the calling thread: square
+/// views of `size` pixels at random free poses of the scene in `scene_dir`
+/// (world variant r = 0.5), for at least `seconds` (the GIL released).
+#[pyfunction]
+#[pyo3(signature = (scene_dir, size = 64, seconds = 2.0))]
+fn render_rate(py: Python<'_>, scene_dir: PathBuf, size: u32, seconds: f64) -> PyResult<f64> {
+    use rpf_scenes::{NavConfig, NavGrid, bench_render};
+    let scene = load_scene(&scene_dir).map_err(value)?;
+    Ok(py.allow_threads(|| {
+        let camera = Camera {
+            width: size,
+            height: size,
+            ..Camera::default()
+        };
+        let mask = scene.variant(0.5);
+        let renderer = Renderer::new(&scene, &mask);
+        let grid = NavGrid::build(&scene, &mask, &NavConfig::default());
+        let mut rng = Stream::derive("rpf bench render", &[]);
+        let poses: Vec<_> = (0..256)
+            .filter_map(|_| grid.sample_pose(&mut rng, 0.2))
+            .collect();
+        bench_render(&renderer, &poses, &camera, seconds).frames_per_second
+    }))
+}
+
+/// A trained RPF (any variant) from a saved model directory, as a policy:
+/// episodes of it act step by step on an environment's observations, and
+/// `evaluate_rpf` runs it on a frozen manifest exactly as `rpf eval run
+/// --policy rpf --checkpoint DIR` does.
+#[pyclass(module = "rpf._core", name = "RpfPolicy")]
+struct PyRpfPolicy {
+    policy: rpf_eval::RpfPolicy,
+}
+
+/// One episode of an RPF policy: the memory encoded once, the GRU state and
+/// pointer carried from step to step.
+#[pyclass(module = "rpf._core", name = "RpfEpisode", unsendable)]
+struct PyRpfEpisode {
+    actor: rpf_eval::RpfActor<'static>,
+    rgb_len: usize,
+}
+
+#[pymethods]
+impl PyRpfPolicy {
+    /// Load `model_dir` (`weights.bpk` + `model.json`, hashes checked).
+    #[new]
+    fn new(py: Python<'_>, model_dir: PathBuf) -> PyResult<Self> {
+        let policy = py
+            .allow_threads(|| rpf_eval::RpfPolicy::load(&model_dir))
+            .map_err(value)?;
+        Ok(PyRpfPolicy { policy })
+    }
+
+    /// The policy's name in results (`rpf`, `rpf-no-visual-memory`, ...).
+    #[getter]
+    fn name(&self) -> String {
+        self.policy.name()
+    }
+
+    /// The policy's result key (JSON): variant and weights hash.
+    #[getter]
+    fn key(&self) -> PyResult<String> {
+        serde_json::to_string(&self.policy.key()).map_err(runtime)
+    }
+
+    /// (height, width) of the images the network takes.
+    #[getter]
+    fn image_size(&self) -> (u32, u32) {
+        let s = self.policy.image_size();
+        (s.h() as u32, s.w() as u32)
+    }
+
+    /// An episode of the policy: `episode` is the episode's JSON (an
+    /// environment's `info["episode_spec"]`), `memory_images` its J
+    /// reference views (J x H x W x 3, uint8; padding rows beyond J are
+    /// ignored).
+    fn begin(
+        &self,
+        episode: &str,
+        memory_images: numpy::PyReadonlyArrayDyn<'_, u8>,
+    ) -> PyResult<PyRpfEpisode> {
+        let episode: Episode =
+            serde_json::from_str(episode).map_err(|e| value(format!("not an episode: {e}")))?;
+        let size = self.policy.image_size();
+        let spec = episode.memory_spec();
+        let j = spec.view_poses.len();
+        let shape = memory_images.shape().to_vec();
+        if shape.len() != 4 || shape[0] < j || shape[1..] != [size.h(), size.w(), 3] {
+            return Err(value(format!(
+                "memory_images of shape {shape:?}: expected at least {j} views of {} x {} x 3",
+                size.h(),
+                size.w()
+            )));
+        }
+        let images = memory_images.as_slice().map_err(value)?;
+        let memory = Memory::of_views(&spec, size, images[..j * size.rgb_len()].to_vec());
+        let actor = self.policy.episode(&memory).map_err(value)?;
+        Ok(PyRpfEpisode {
+            actor,
+            rgb_len: size.rgb_len(),
+        })
+    }
+}
+
+#[pymethods]
+impl PyRpfEpisode {
+    /// The action code at the current view (`image`, H x W x 3 uint8),
+    /// given `previous`, the action executed before it (None at the first
+    /// step).
+    #[pyo3(signature = (image, previous = None))]
+    fn act(
+        &mut self,
+        image: numpy::PyReadonlyArrayDyn<'_, u8>,
+        previous: Option<u8>,
+    ) -> PyResult<u8> {
+        let rgb = image.as_slice().map_err(value)?;
+        if rgb.len() != self.rgb_len {
+            return Err(value(format!(
+                "an image of {} bytes: expected {} (H x W x 3)",
+                rgb.len(),
+                self.rgb_len
+            )));
+        }
+        let previous = previous.map(Action::from_code).transpose().map_err(value)?;
+        let a = self.actor.act_on(rgb, previous).map_err(runtime)?;
+        Ok(a.code())
+    }
+}
+
+/// Run an RPF policy on every episode of a frozen manifest and write its
+/// results as `rpf eval run --policy rpf --checkpoint DIR` does (the same
+/// bytes). Returns the summary's path.
+#[pyfunction]
+#[pyo3(signature = (manifest, policy, out = PathBuf::from("results"), scenes_root = PathBuf::from("datasets/scenes"), resamples = 1000))]
+fn evaluate_rpf(
+    py: Python<'_>,
+    manifest: PathBuf,
+    policy: PyRef<'_, PyRpfPolicy>,
+    out: PathBuf,
+    scenes_root: PathBuf,
+    resamples: u32,
+) -> PyResult<PathBuf> {
+    let m = EvalManifest::read(&manifest).map_err(value)?;
+    let bootstrap = BootstrapConfig {
+        resamples,
+        ..BootstrapConfig::default()
+    };
+    let policy = &policy.policy;
+    let paths = py.allow_threads(|| -> Result<(PathBuf, PathBuf), String> {
+        let scenes =
+            resolve::resolve_all(&m, &scenes_root, &manifest).map_err(|e| e.to_string())?;
+        let (results, episodes) =
+            run::evaluate(&m, &scenes, policy, &bootstrap, &|| {}).map_err(|e| e.to_string())?;
+        run::write_results(&out, &results, &episodes).map_err(|e| e.to_string())
+    });
+    paths.map(|(json, _)| json).map_err(runtime)
 }
 
 /// A Python callable as an evaluation policy.
@@ -934,5 +1276,9 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<DatasetReader>()?;
     m.add_function(wrap_pyfunction!(evaluate, m)?)?;
     m.add_function(wrap_pyfunction!(generated_house, m)?)?;
+    m.add_function(wrap_pyfunction!(render_rate, m)?)?;
+    m.add_function(wrap_pyfunction!(evaluate_rpf, m)?)?;
+    m.add_class::<PyRpfPolicy>()?;
+    m.add_class::<PyRpfEpisode>()?;
     Ok(())
 }
