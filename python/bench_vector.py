@@ -1,43 +1,65 @@
-"""Frames per second of rpf.VectorEnv (render + simulate + label, GIL
-released while stepping) at 1 and 2 threads, on a generated test house.
+"""Frames per second through Python, beside the bare renderer, in one run:
 
-    python python/bench_vector.py [SCENE_DIR] [--envs N] [--steps S]
+- the bare renderer on one thread (``rpf.render_rate``: the ceiling);
+- ``rpf.VectorEnv`` (render + simulate + label, GIL released while
+  stepping) with 8 and 32 environments on 1 and 2 threads, with the memory
+  once per episode (``memory="reset"``) and in every observation;
+- one ``rpf.PathFollowEnv`` stepped from a Python loop.
+
+    python python/bench_vector.py [SCENE_DIR] [--steps S] [--size PX]
+
+(default scene: generated test house test-0000, made under datasets/scenes
+if absent).
 """
 
 import argparse
 import time
+from pathlib import Path
 
 import numpy as np
 
 import rpf
 
 
+def vector_rate(scene, envs, threads, memory, steps, size):
+    venv = rpf.VectorEnv(envs, scene=scene, size=size, threads=threads, memory=memory)
+    rng = np.random.default_rng(0)
+    actions = rng.integers(0, 4, size=(steps, envs))
+    venv.reset(seed=0)
+    venv.step(actions[0])  # warm
+    t0 = time.perf_counter()
+    for row in actions:
+        venv.step(row)
+    dt = time.perf_counter() - t0
+    venv.close()
+    return steps * envs / dt
+
+
 def main():
     p = argparse.ArgumentParser()
-    p.add_argument("scene", nargs="?", default="datasets/scenes/test/test-0000")
-    p.add_argument("--envs", type=int, default=8)
-    p.add_argument("--steps", type=int, default=200)
+    p.add_argument("scene", nargs="?", default=None)
+    p.add_argument("--steps", type=int, default=300)
     p.add_argument("--size", type=int, default=64)
     a = p.parse_args()
-    rng = np.random.default_rng(0)
-    actions = rng.integers(0, 4, size=(a.steps, a.envs))
-    for threads in (1, 2):
-        venv = rpf.VectorEnv(a.envs, scene=a.scene, size=a.size, threads=threads)
-        venv.reset(seed=0)
-        venv.step(actions[0])  # warm
-        t0 = time.perf_counter()
-        for row in actions:
-            venv.step(row)
-        dt = time.perf_counter() - t0
-        frames = a.steps * a.envs
-        print(f"threads {threads}: {a.envs} envs x {a.steps} steps at {a.size}x{a.size}: "
-              f"{frames / dt:.0f} frames/s ({dt:.2f} s)")
+    if a.scene is None:
+        a.scene = str(rpf._core.generated_house("test-0000", Path("datasets/scenes")))
+    bare = rpf.render_rate(a.scene, a.size, 3.0)
+    print(f"bare renderer, 1 thread, {a.size}x{a.size}: {bare:.0f} frames/s")
+    for memory in ("reset", "observation"):
+        for envs in (8, 32):
+            for threads in (1, 2):
+                rate = vector_rate(a.scene, envs, threads, memory, a.steps, a.size)
+                print(
+                    f"VectorEnv memory={memory:<11} {envs:>2} envs, {threads} thread(s): "
+                    f"{rate:.0f} frames/s ({rate / bare:.0%} of the bare renderer on one thread)"
+                )
     env = rpf.PathFollowEnv(scene=a.scene, size=a.size)
     env.reset(seed=0)
+    rng = np.random.default_rng(0)
     t0 = time.perf_counter()
     n = 0
-    for row in actions:
-        _, _, terminated, _, _ = env.step(row[0])
+    for action in rng.integers(0, 4, size=a.steps * 4):
+        _, _, terminated, _, _ = env.step(int(action))
         n += 1
         if terminated:
             env.reset()
