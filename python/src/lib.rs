@@ -1033,18 +1033,30 @@ fn evaluate_rpf(
     scenes_root: PathBuf,
     resamples: u32,
 ) -> PyResult<PathBuf> {
-    let m = EvalManifest::read(&manifest).map_err(value)?;
+    evaluate_and_write(py, &manifest, &policy.policy, &out, &scenes_root, resamples)
+}
+
+/// Run `policy` on every episode of the frozen manifest at `manifest` (its
+/// scenes resolved under `scenes_root`, the GIL released) and write the
+/// results under `out` in `rpf eval run`'s format; the summary's path.
+fn evaluate_and_write(
+    py: Python<'_>,
+    manifest: &std::path::Path,
+    policy: &(dyn Policy + Sync),
+    out: &std::path::Path,
+    scenes_root: &std::path::Path,
+    resamples: u32,
+) -> PyResult<PathBuf> {
+    let m = EvalManifest::read(manifest).map_err(value)?;
     let bootstrap = BootstrapConfig {
         resamples,
         ..BootstrapConfig::default()
     };
-    let policy = &policy.policy;
     let paths = py.allow_threads(|| -> Result<(PathBuf, PathBuf), String> {
-        let scenes =
-            resolve::resolve_all(&m, &scenes_root, &manifest).map_err(|e| e.to_string())?;
+        let scenes = resolve::resolve_all(&m, scenes_root, manifest).map_err(|e| e.to_string())?;
         let (results, episodes) =
             run::evaluate(&m, &scenes, policy, &bootstrap, &|| {}).map_err(|e| e.to_string())?;
-        run::write_results(&out, &results, &episodes).map_err(|e| e.to_string())
+        run::write_results(out, &results, &episodes).map_err(|e| e.to_string())
     });
     paths.map(|(json, _)| json).map_err(runtime)
 }
@@ -1128,23 +1140,11 @@ fn evaluate(
             "policy name {name:?} must be non-empty, without slashes"
         )));
     }
-    let m = EvalManifest::read(&manifest).map_err(value)?;
     let policy = PyPolicy {
         name,
         callable: policy,
     };
-    let bootstrap = BootstrapConfig {
-        resamples,
-        ..BootstrapConfig::default()
-    };
-    let paths = py.allow_threads(|| -> Result<(PathBuf, PathBuf), String> {
-        let scenes =
-            resolve::resolve_all(&m, &scenes_root, &manifest).map_err(|e| e.to_string())?;
-        let (results, episodes) =
-            run::evaluate(&m, &scenes, &policy, &bootstrap, &|| {}).map_err(|e| e.to_string())?;
-        run::write_results(&out, &results, &episodes).map_err(|e| e.to_string())
-    });
-    paths.map(|(json, _)| json).map_err(runtime)
+    evaluate_and_write(py, &manifest, &policy, &out, &scenes_root, resamples)
 }
 
 /// The directory of generated house `id` (`train-0003`, `test-large-0002`,
