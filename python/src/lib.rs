@@ -537,6 +537,9 @@ struct VecEnv {
     done: Vec<bool>,
     pool: rayon::ThreadPool,
     memory_mode: MemoryMode,
+    /// The largest memory length J of the environments' episodes (the
+    /// padded memory's length).
+    jmax: usize,
 }
 
 fn episode_seed(base: u64, env: usize, count: u64) -> u64 {
@@ -566,21 +569,15 @@ impl VecEnv {
             .build()
             .map_err(runtime)?;
         let n = envs.len();
+        let jmax = envs.iter().map(|e| e.max_memory_len()).max().unwrap_or(0);
         Ok(VecEnv {
             envs,
             seeds: vec![(0, 0); n],
             done: vec![false; n],
             pool,
             memory_mode,
+            jmax,
         })
-    }
-
-    fn jmax(&self) -> usize {
-        self.envs
-            .iter()
-            .map(|e| e.max_memory_len())
-            .max()
-            .unwrap_or(0)
     }
 
     /// The memories of the environments in `which` stacked as
@@ -597,7 +594,7 @@ impl VecEnv {
             self.envs[0].camera.height as usize,
             self.envs[0].camera.width as usize,
         );
-        let (n, jmax, il) = (self.envs.len(), self.jmax(), h * w * 3);
+        let (n, jmax, il) = (self.envs.len(), self.jmax, h * w * 3);
         let mut mem_images = vec![0u8; n * jmax * il];
         let mut mem_actions = vec![0u8; n * jmax];
         let mut mem_poses = vec![0f32; n * jmax * 3];
@@ -650,7 +647,7 @@ impl VecEnv {
         let mut dones = Vec::with_capacity(n);
         let mut fresh = Vec::with_capacity(n);
         let mut events = Vec::new();
-        let jmax = self.jmax();
+        let jmax = self.jmax;
         for (i, (env, snap)) in self.envs.iter().zip(&snaps).enumerate() {
             let cur = env.current()?;
             images.extend_from_slice(&snap.image);
@@ -795,7 +792,7 @@ impl VecEnv {
     /// The largest memory length J of the episodes.
     #[getter]
     fn max_memory_len(&self) -> usize {
-        self.jmax()
+        self.jmax
     }
 
     /// Image side in pixels.
