@@ -83,7 +83,6 @@ struct Current {
     episode: Episode,
     exec_key: (String, u32),
     field: CostField,
-    geodesic: GeodesicField,
     memory: Memory,
     /// The run so far, apart from its world (stepped on, never replayed).
     run: Detached,
@@ -141,6 +140,8 @@ struct Env {
     memory_mode: MemoryMode,
     /// The sampler of a scene source, between episodes.
     sampler: Option<SamplerParts>,
+    /// The geodesic search's buffer, for the metrics at an episode's end.
+    geodesic: GeodesicField,
 }
 
 impl Env {
@@ -197,11 +198,12 @@ impl Env {
         let done = state.t >= cur.episode.t as usize;
         let metrics = if done {
             Some(
-                EpisodeMetrics::of_rollout(
+                EpisodeMetrics::of_rollout_to(
                     world,
-                    &cur.geodesic,
+                    (cur.episode.goal.x, cur.episode.goal.y),
                     &cur.episode.start,
                     cur.run.rollout(),
+                    &mut self.geodesic,
                 )
                 .map_err(|e| e.to_string())?,
             )
@@ -363,7 +365,6 @@ impl Env {
             Some(f) => f,
             None => exec.cost_field(goal).map_err(runtime)?,
         };
-        let geodesic = exec.geodesic_field(goal).map_err(runtime)?;
         let run = Simulator::for_episode(exec, &episode)
             .map_err(runtime)?
             .detach();
@@ -379,7 +380,6 @@ impl Env {
             episode,
             exec_key,
             field,
-            geodesic,
             memory,
             run,
             ties,
@@ -438,6 +438,7 @@ impl Env {
             current: None,
             memory_mode,
             sampler: None,
+            geodesic: GeodesicField::default(),
         })
     }
 
@@ -461,6 +462,7 @@ impl Env {
             current: None,
             memory_mode,
             sampler: None,
+            geodesic: GeodesicField::default(),
         })
     }
 

@@ -8,6 +8,7 @@ use rayon::prelude::*;
 use rpf_core::{ContentHash, Pose};
 use rpf_scenes::{Camera, Frame, Renderer, Scene};
 use rpf_sim::episode::Episode;
+use rpf_sim::geodesic::GeodesicField;
 use rpf_sim::metrics::{Aggregate, BootstrapConfig, EpisodeMetrics, aggregate};
 use rpf_sim::policy::{EpisodeContext, Memory, Policy, WorldView, run_policy};
 use rpf_sim::world::World;
@@ -163,7 +164,6 @@ fn run_one(
     let (exec_world, exec_renderer) = worlds.get(&ep.scene_id, ep.exec_r)?;
     let goal = (ep.goal.x, ep.goal.y);
     let exec_field = exec_world.cost_field(goal)?;
-    let geodesic = exec_world.geodesic_field(goal)?;
     let mut frame = Frame::for_camera(camera);
     let memory = Memory::render(ep, demo_renderer, camera, &mut frame);
     let ctx = EpisodeContext {
@@ -186,7 +186,13 @@ fn run_one(
         .map_err(|e| EvalError::run(index, ep, e))?;
     let rollout =
         run_policy(&ctx, actor.as_mut(), &mut frame).map_err(|e| EvalError::run(index, ep, e))?;
-    let metrics = EpisodeMetrics::of_rollout(exec_world, &geodesic, &ep.start, &rollout)?;
+    let metrics = EpisodeMetrics::of_rollout_to(
+        exec_world,
+        goal,
+        &ep.start,
+        &rollout,
+        &mut GeodesicField::default(),
+    )?;
     let expert = exec_world.expert(&exec_field)?;
     let good = rollout
         .actions

@@ -49,6 +49,9 @@ pub struct ExpertBenchRow {
     pub bounded_ms: f64,
     /// See `grid_ms`.
     pub geodesic_ms: f64,
+    /// Two geodesic distances of one goal (a far point and the goal), by
+    /// the stopped search the metrics use.
+    pub distances_ms: f64,
     /// Good-action look-ups per second on one core.
     pub labels_per_s: f64,
     /// Episodes sampled per second on one core and on every thread.
@@ -64,7 +67,7 @@ pub struct ExpertBenchRow {
 /// The header line of [`ExpertBenchRow`]'s display with `threads` threads.
 pub fn expert_header(threads: usize) -> String {
     format!(
-        "house      cells  states   grid ms  lattice ms  search ms  bounded ms  geodesic ms  \
+        "house      cells  states   grid ms  lattice ms  search ms  bounded ms  geodesic ms  2 distances ms  \
          labels/s (1 core)  episodes/s (1 core)  episodes/s ({threads} threads)  goals/ep  starts/ep"
     )
 }
@@ -116,6 +119,14 @@ pub fn expert_house(index: u32, o: &ExpertBenchOptions) -> Result<ExpertBenchRow
         world.geodesic_field_into(*g, &mut geo)?;
     }
     let geodesic_ms = ms(t, n);
+    // What the metrics pay instead: two distances (another goal, far
+    // away, and the goal itself), the search stopped once they are known.
+    let t = Instant::now();
+    for (i, g) in goals.iter().enumerate() {
+        let other = goals[(i + 1) % goals.len()];
+        std::hint::black_box(world.geodesic_distances(*g, &[other, *g], &mut geo)?);
+    }
+    let distances_ms = ms(t, n);
     // Good-action look-ups at random navigable poses.
     let first = goals.first().copied().ok_or_else(|| SimError::BadConfig {
         message: "no free goal found".into(),
@@ -166,6 +177,7 @@ pub fn expert_house(index: u32, o: &ExpertBenchOptions) -> Result<ExpertBenchRow
         search_ms,
         bounded_ms,
         geodesic_ms,
+        distances_ms,
         labels_per_s,
         episodes_per_s_1,
         episodes_per_s_n,
@@ -178,7 +190,7 @@ impl fmt::Display for ExpertBenchRow {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(
             f,
-            "{:<10} {:>5}  {:>6}  {:>7.2}  {:>10.2}  {:>9.2}  {:>10.2}  {:>11.2}  {:>17.0}  {:>19.0}  {:>19.0}  {:>8.2}  {:>9.2}",
+            "{:<10} {:>5}  {:>6}  {:>7.2}  {:>10.2}  {:>9.2}  {:>10.2}  {:>11.2}  {:>14.2}  {:>17.0}  {:>19.0}  {:>19.0}  {:>8.2}  {:>9.2}",
             self.house,
             self.cells,
             self.states,
@@ -187,6 +199,7 @@ impl fmt::Display for ExpertBenchRow {
             self.search_ms,
             self.bounded_ms,
             self.geodesic_ms,
+            self.distances_ms,
             self.labels_per_s,
             self.episodes_per_s_1,
             self.episodes_per_s_n,

@@ -21,9 +21,6 @@
 //! path runs through cell centres. (8-connected Dijkstra would overestimate
 //! by up to 8.2 %.)
 
-use std::cmp::Reverse;
-use std::collections::BinaryHeap;
-
 use crate::error::SimError;
 use crate::world::World;
 
@@ -107,6 +104,8 @@ pub struct GeodesicField {
     width: usize,
     height: usize,
     dist: Vec<f32>,
+    /// The search's bucket queue, kept between searches.
+    queue: Vec<Vec<(u32, u32)>>,
 }
 
 impl GeodesicField {
@@ -172,6 +171,133 @@ impl World {
         goal: (f64, f64),
         field: &mut GeodesicField,
     ) -> Result<(), SimError> {
+        self.search_geodesic(goal, field, None)
+    }
+
+    /// Geodesic distances (m) from `points` to `goal`: bit for bit what
+    /// [`GeodesicField::distance`] of the full field gives at each, but the
+    /// search stops as soon as every cell those queries read is final (a
+    /// cell's distance never changes once Dijkstra has taken it from the
+    /// queue), and runs not at all when every point sees the goal. The
+    /// metrics need two distances per episode (start and end), so this is
+    /// what they use; `scratch` keeps the buffer between calls (it holds a
+    /// partial field afterwards: use it for nothing else). Fails if the goal
+    /// is not navigable.
+    pub fn geodesic_distances(
+        &self,
+        goal: (f64, f64),
+        points: &[(f64, f64)],
+        scratch: &mut GeodesicField,
+    ) -> Result<Vec<Option<f64>>, SimError> {
+        let grid = &self.grid;
+        self.goal_cell(goal)?;
+        let mut out: Vec<Option<f64>> = vec![None; points.len()];
+        let mut needed = Vec::new();
+        let mut via_field = Vec::new();
+        for (i, &(x, y)) in points.iter().enumerate() {
+            if !grid.is_free(x, y) {
+                continue;
+            }
+            if grid.segment_free((x, y), goal) {
+                out[i] = Some((x - goal.0).hypot(y - goal.1));
+                continue;
+            }
+            let Some((cx, cy)) = grid.cell_of(x, y) else {
+                continue;
+            };
+            via_field.push(i);
+            for qy in cy.saturating_sub(1)..=(cy + 1).min(grid.height - 1) {
+                for qx in cx.saturating_sub(1)..=(cx + 1).min(grid.width - 1) {
+                    if grid.is_free_cell(qx, qy) {
+                        needed.push(qy * grid.width + qx);
+                    }
+                }
+            }
+        }
+        if via_field.is_empty() {
+            return Ok(out);
+        }
+        needed.sort_unstable();
+        needed.dedup();
+        self.search_geodesic(goal, scratch, Some(&needed))?;
+        for i in via_field {
+            let (x, y) = points[i];
+            out[i] = scratch.distance(self, x, y);
+        }
+        Ok(out)
+    }
+
+    /// The grid cell of a search's goal; fails if the goal is not
+    /// navigable.
+    fn goal_cell(&self, goal: (f64, f64)) -> Result<(usize, usize), SimError> {
+        let grid = &self.grid;
+        grid.cell_of(goal.0, goal.1)
+            .filter(|_| grid.is_free(goal.0, goal.1))
+            .ok_or_else(|| SimError::GoalNotNavigable {
+                x: goal.0,
+                y: goal.1,
+                scene: self.scene_id.clone(),
+                r: self.r,
+            })
+    }
+
+    /// Bit k of cell i: stencil move k from cell i ends on a navigable
+    /// cell and every cell its segment touches is navigable. Made once per
+    /// world (at its first geodesic search) and kept.
+    fn geodesic_moves(&self, moves: &[Move]) -> &[u64] {
+        assert!(
+            moves.len() <= 64,
+            "the stencil has more moves than a mask has bits"
+        );
+        self.geodesic_moves.get_or_init(|| {
+            let grid = &self.grid;
+            let (w, h) = (grid.width, grid.height);
+            let free = |x: i64, y: i64| -> bool {
+                x >= 0 && y >= 0 && (x as usize) < w && (y as usize) < h && {
+                    grid.is_free_cell(x as usize, y as usize)
+                }
+            };
+            (0..w * h)
+                .map(|i| {
+                    let (x, y) = ((i % w) as i64, (i / w) as i64);
+                    if !free(x, y) {
+                        return 0;
+                    }
+                    let mut mask = 0u64;
+                    for (k, m) in moves.iter().enumerate() {
+                        let (nx, ny) = (x + i64::from(m.dx), y + i64::from(m.dy));
+                        if free(nx, ny)
+                            && m.through
+                                .iter()
+                                .all(|&(ox, oy)| free(x + i64::from(ox), y + i64::from(oy)))
+                        {
+                            mask |= 1 << k;
+                        }
+                    }
+                    mask
+                })
+                .collect()
+        })
+    }
+
+    /// Dijkstra from the goal into `field`; with `stop_after`, the sorted
+    /// indices of cells whose final distances are all that is wanted, it
+    /// returns once every one of them has been taken from the queue.
+    ///
+    /// The queue is a bucket queue: bucket k holds the cells whose
+    /// tentative distance lies in [k b, (k + 1) b), b half the shortest
+    /// move, and the buckets are emptied in order. A cell relaxes only
+    /// cells at least one move further, so into a later bucket, and every
+    /// cell of a bucket is final once the buckets before it are done: the
+    /// order within a bucket does not matter, each cell's distance is the
+    /// least of its final neighbours' plus the move, as with a heap (the
+    /// values are bit for bit those of a binary-heap Dijkstra, tested).
+    fn search_geodesic(
+        &self,
+        goal: (f64, f64),
+        field: &mut GeodesicField,
+        stop_after: Option<&[usize]>,
+    ) -> Result<(), SimError> {
         let grid = &self.grid;
         let (w, h) = (grid.width, grid.height);
         field.goal = goal;
@@ -179,18 +305,22 @@ impl World {
         field.height = h;
         field.dist.clear();
         field.dist.resize(w * h, f32::INFINITY);
-        let not_navigable = || SimError::GoalNotNavigable {
-            x: goal.0,
-            y: goal.1,
-            scene: self.scene_id.clone(),
-            r: self.r,
-        };
-        if !grid.is_free(goal.0, goal.1) {
-            return Err(not_navigable());
-        }
-        let (gx, gy) = grid.cell_of(goal.0, goal.1).ok_or_else(not_navigable)?;
+        let (gx, gy) = self.goal_cell(goal)?;
         let moves = stencil(grid.config.cell);
-        let mut heap: BinaryHeap<Reverse<(u32, u32)>> = BinaryHeap::new();
+        let shortest = moves
+            .iter()
+            .map(|m| f64::from(m.cost))
+            .fold(f64::INFINITY, f64::min);
+        let width = 0.5 * shortest;
+        let GeodesicField { dist, queue, .. } = field;
+        queue.iter_mut().for_each(Vec::clear);
+        let push = |queue: &mut Vec<Vec<(u32, u32)>>, d: f32, i: usize| {
+            let k = (f64::from(d) / width) as usize;
+            if k >= queue.len() {
+                queue.resize_with(k + 1, Vec::new);
+            }
+            queue[k].push((d.to_bits(), i as u32));
+        };
         for qy in gy.saturating_sub(1)..=(gy + 1).min(h - 1) {
             for qx in gx.saturating_sub(1)..=(gx + 1).min(w - 1) {
                 if !grid.is_free_cell(qx, qy) {
@@ -200,43 +330,49 @@ impl World {
                 if grid.segment_free(goal, (px, py)) {
                     let d = (px - goal.0).hypot(py - goal.1) as f32;
                     let i = qy * w + qx;
-                    field.dist[i] = d;
-                    heap.push(Reverse((d.to_bits(), i as u32)));
+                    dist[i] = d;
+                    push(queue, d, i);
                 }
             }
         }
-        let free = |x: i64, y: i64| -> bool {
-            x >= 0 && y >= 0 && (x as usize) < w && (y as usize) < h && {
-                grid.is_free_cell(x as usize, y as usize)
-            }
-        };
-        while let Some(Reverse((bits, i))) = heap.pop() {
-            let d = f32::from_bits(bits);
-            let i = i as usize;
-            if d > field.dist[i] {
-                continue;
-            }
-            let (x, y) = ((i % w) as i64, (i / w) as i64);
-            for m in &moves {
-                let (nx, ny) = (x + i64::from(m.dx), y + i64::from(m.dy));
-                if !free(nx, ny) {
+        // The moves open from each cell, as bits, and what a move adds to
+        // a cell index and to a distance: the relaxations below are the
+        // open moves in stencil order, as a check of every move would find.
+        let open = self.geodesic_moves(&moves);
+        let offsets: Vec<isize> = moves
+            .iter()
+            .map(|m| m.dy as isize * w as isize + m.dx as isize)
+            .collect();
+        let mut remaining = stop_after.map_or(0, <[usize]>::len);
+        let mut bucket = 0;
+        'search: while bucket < queue.len() {
+            while let Some((bits, i)) = queue[bucket].pop() {
+                let d = f32::from_bits(bits);
+                let i = i as usize;
+                if d > dist[i] {
                     continue;
                 }
-                let j = ny as usize * w + nx as usize;
-                let nd = d + m.cost;
-                if nd >= field.dist[j] {
-                    continue;
-                }
-                if !m
-                    .through
-                    .iter()
-                    .all(|&(ox, oy)| free(x + i64::from(ox), y + i64::from(oy)))
+                if let Some(wanted) = stop_after
+                    && wanted.binary_search(&i).is_ok()
                 {
-                    continue;
+                    remaining -= 1;
+                    if remaining == 0 {
+                        break 'search;
+                    }
                 }
-                field.dist[j] = nd;
-                heap.push(Reverse((nd.to_bits(), j as u32)));
+                let mut rest = open[i];
+                while rest != 0 {
+                    let k = rest.trailing_zeros() as usize;
+                    rest &= rest - 1;
+                    let j = i.wrapping_add_signed(offsets[k]);
+                    let nd = d + moves[k].cost;
+                    if nd < dist[j] {
+                        dist[j] = nd;
+                        push(queue, nd, j);
+                    }
+                }
             }
+            bucket += 1;
         }
         Ok(())
     }
@@ -244,7 +380,98 @@ impl World {
 
 #[cfg(test)]
 mod tests {
+    use std::cmp::Reverse;
+    use std::collections::BinaryHeap;
+
     use super::*;
+    use rpf_core::{ContentHash, Stream};
+    use rpf_scenes::{NavConfig, NavGrid};
+
+    /// The search as first written: a binary heap, every stencil move
+    /// checked at every cell taken from it.
+    fn plain_field(world: &World, goal: (f64, f64)) -> Vec<f32> {
+        let grid = &world.grid;
+        let (w, h) = (grid.width, grid.height);
+        let mut dist = vec![f32::INFINITY; w * h];
+        let (gx, gy) = grid.cell_of(goal.0, goal.1).unwrap();
+        let mut heap = BinaryHeap::new();
+        for qy in gy.saturating_sub(1)..=(gy + 1).min(h - 1) {
+            for qx in gx.saturating_sub(1)..=(gx + 1).min(w - 1) {
+                let (px, py) = grid.cell_center(qx, qy);
+                if grid.is_free_cell(qx, qy) && grid.segment_free(goal, (px, py)) {
+                    let d = (px - goal.0).hypot(py - goal.1) as f32;
+                    dist[qy * w + qx] = d;
+                    heap.push(Reverse((d.to_bits(), (qy * w + qx) as u32)));
+                }
+            }
+        }
+        let free = |x: i64, y: i64| {
+            x >= 0 && y >= 0 && (x as usize) < w && (y as usize) < h && {
+                grid.is_free_cell(x as usize, y as usize)
+            }
+        };
+        let moves = stencil(grid.config.cell);
+        while let Some(Reverse((bits, i))) = heap.pop() {
+            let (d, i) = (f32::from_bits(bits), i as usize);
+            if d > dist[i] {
+                continue;
+            }
+            let (x, y) = ((i % w) as i64, (i / w) as i64);
+            for m in &moves {
+                let (nx, ny) = (x + i64::from(m.dx), y + i64::from(m.dy));
+                let through = m
+                    .through
+                    .iter()
+                    .all(|&(ox, oy)| free(x + i64::from(ox), y + i64::from(oy)));
+                if !free(nx, ny) || !through {
+                    continue;
+                }
+                let j = ny as usize * w + nx as usize;
+                if d + m.cost < dist[j] {
+                    dist[j] = d + m.cost;
+                    heap.push(Reverse((dist[j].to_bits(), j as u32)));
+                }
+            }
+        }
+        dist
+    }
+
+    #[test]
+    fn the_bucketed_search_over_open_moves_is_bit_for_bit_the_plain_one() {
+        // A 6 x 5 m room cluttered with random blocks (walls, pillars,
+        // gaps a robot may or may not pass).
+        let mut rng = Stream::derive("test geodesic moves", &[]);
+        let (nx, ny) = (120, 100);
+        let mut obstacle = vec![false; nx * ny];
+        for _ in 0..40 {
+            let (x0, y0) = (rng.index(nx), rng.index(ny));
+            let (bw, bh) = (1 + rng.index(20), 1 + rng.index(4));
+            let (bw, bh) = if rng.uniform() < 0.5 {
+                (bw, bh)
+            } else {
+                (bh, bw)
+            };
+            for y in y0..(y0 + bh).min(ny) {
+                for x in x0..(x0 + bw).min(nx) {
+                    obstacle[y * nx + x] = true;
+                }
+            }
+        }
+        let grid = NavGrid::from_occupancy(obstacle, nx, ny, [0.0, 0.0], &NavConfig::default());
+        let world = World::from_grid("room", ContentHash::of_bytes(b"room"), 0.5, grid);
+        let mut compared = 0;
+        for _ in 0..6 {
+            let goal = world.grid.sample_free(&mut rng, 0.0).unwrap();
+            let field = world.geodesic_field(goal).unwrap();
+            let want = plain_field(&world, goal);
+            assert_eq!(field.dist.len(), want.len());
+            for (a, b) in field.dist.iter().zip(&want) {
+                assert_eq!(a.to_bits(), b.to_bits());
+            }
+            compared += want.iter().filter(|d| d.is_finite()).count();
+        }
+        assert!(compared > 10_000, "{compared} reachable cells compared");
+    }
 
     #[test]
     fn stencil_shape() {

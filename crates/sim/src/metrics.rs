@@ -109,21 +109,45 @@ impl EpisodeMetrics {
         start: &Pose,
         rollout: &Rollout,
     ) -> Result<EpisodeMetrics, SimError> {
-        let goal = geodesic.goal();
-        let dist = |p: &Pose| {
-            geodesic
-                .distance(world, p.x, p.y)
-                .ok_or_else(|| SimError::Unreachable {
-                    x: p.x,
-                    y: p.y,
-                    gx: goal.0,
-                    gy: goal.1,
-                    scene: world.scene_id.clone(),
-                    r: world.r,
-                })
+        let end = rollout.final_pose();
+        let l = geodesic.distance(world, start.x, start.y);
+        let d = geodesic.distance(world, end.x, end.y);
+        Self::of_distances(world, geodesic.goal(), [(start, l), (&end, d)], rollout)
+    }
+
+    /// [`EpisodeMetrics::of_rollout`] without a full geodesic field: the two
+    /// distances from [`World::geodesic_distances`] (the same values, the
+    /// search stopped once they are known). `scratch` is its buffer.
+    pub fn of_rollout_to(
+        world: &World,
+        goal: (f64, f64),
+        start: &Pose,
+        rollout: &Rollout,
+        scratch: &mut GeodesicField,
+    ) -> Result<EpisodeMetrics, SimError> {
+        let end = rollout.final_pose();
+        let ds = world.geodesic_distances(goal, &[(start.x, start.y), (end.x, end.y)], scratch)?;
+        Self::of_distances(world, goal, [(start, ds[0]), (&end, ds[1])], rollout)
+    }
+
+    fn of_distances(
+        world: &World,
+        goal: (f64, f64),
+        [(start, l), (end, d)]: [(&Pose, Option<f64>); 2],
+        rollout: &Rollout,
+    ) -> Result<EpisodeMetrics, SimError> {
+        let known = |p: &Pose, v: Option<f64>| {
+            v.ok_or_else(|| SimError::Unreachable {
+                x: p.x,
+                y: p.y,
+                gx: goal.0,
+                gy: goal.1,
+                scene: world.scene_id.clone(),
+                r: world.r,
+            })
         };
-        let l = dist(start)?;
-        let d = dist(&rollout.final_pose())?;
+        let l = known(start, l)?;
+        let d = known(end, d)?;
         EpisodeMetrics::from_distances(l, d, rollout.path_length, rollout.collision_count())
             .map_err(|e| match e {
                 SimError::Metric { message, .. } => SimError::Metric {

@@ -2,6 +2,8 @@
 //! the motion of the robot in it.
 
 use rpf_core::{ContentHash, Pose, Stream, wrap_angle};
+use std::sync::OnceLock;
+
 use rpf_scenes::{NavConfig, NavGrid, Scene};
 
 use crate::action::Action;
@@ -24,6 +26,9 @@ pub struct World {
     pub grid: NavGrid,
     /// The expert's (cell, heading) lattice over `grid`.
     pub lattice: Lattice,
+    /// The geodesic search's moves open from each cell (one bit per
+    /// stencil move), made at the first search and kept.
+    pub(crate) geodesic_moves: OnceLock<Vec<u64>>,
 }
 
 /// The outcome of one action.
@@ -54,6 +59,7 @@ impl World {
             r,
             grid,
             lattice,
+            geodesic_moves: OnceLock::new(),
         }
     }
 
@@ -68,6 +74,7 @@ impl World {
             r: self.r,
             grid: self.grid.clone(),
             lattice: Lattice::build_with_clearance(&self.grid, min_clearance),
+            geodesic_moves: OnceLock::new(),
         }
     }
 

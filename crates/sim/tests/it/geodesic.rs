@@ -1,8 +1,11 @@
-//! Geodesic distances against hand-computed values.
+//! Geodesic distances against hand-computed values, and the stopped
+//! search of the metrics against the full field.
 
+use rpf_core::Stream;
+use rpf_sim::GeodesicField;
 use rpf_sim::geodesic::MAX_RELATIVE_ERROR;
 
-use crate::common::room;
+use crate::common::{house_world, room};
 
 #[test]
 fn open_room_distances_are_euclidean_within_the_stencil_error() {
@@ -65,4 +68,56 @@ fn unreachable_or_blocked_points_have_no_distance() {
     assert_eq!(f.distance(&world, 0.05, 3.0), None);
     assert_eq!(f.distance(&world, -5.0, 3.0), None);
     assert!(f.distance(&world, 3.0, 3.0).unwrap() == 0.0);
+}
+
+#[test]
+fn distances_of_a_stopped_search_are_those_of_the_full_field() {
+    // A generated house: walls, doors and furniture between most pairs of
+    // points, so most queries need the field and the search stops early.
+    let world = house_world(0.5);
+    let grid = &world.grid;
+    let mut rng = Stream::derive("test stopped geodesic", &[]);
+    let mut scratch = GeodesicField::default();
+    let (mut through_field, mut blocked) = (0, 0);
+    for _ in 0..40 {
+        let goal = grid.sample_free(&mut rng, 0.2).unwrap();
+        let full = world.geodesic_field(goal).unwrap();
+        for _ in 0..20 {
+            // Random points over the whole map, navigable or not.
+            let mut point = || {
+                (
+                    grid.origin[0] + rng.uniform() * grid.width as f64 * grid.config.cell,
+                    grid.origin[1] + rng.uniform() * grid.height as f64 * grid.config.cell,
+                )
+            };
+            let points = [point(), point()];
+            let got = world
+                .geodesic_distances(goal, &points, &mut scratch)
+                .unwrap();
+            for (p, g) in points.iter().zip(&got) {
+                let want = full.distance(world, p.0, p.1);
+                assert_eq!(
+                    g.map(f64::to_bits),
+                    want.map(f64::to_bits),
+                    "goal {goal:?}, point {p:?}: {g:?} vs {want:?}"
+                );
+                match g {
+                    None => blocked += 1,
+                    Some(_) if !grid.segment_free(*p, goal) => through_field += 1,
+                    Some(_) => {}
+                }
+            }
+        }
+    }
+    // Both kinds of query were exercised.
+    assert!(
+        through_field > 20 && blocked > 20,
+        "{through_field} {blocked}"
+    );
+    // A goal that is not navigable is refused, as by the full field.
+    assert!(
+        world
+            .geodesic_distances((-5.0, -5.0), &[], &mut scratch)
+            .is_err()
+    );
 }
