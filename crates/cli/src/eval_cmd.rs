@@ -51,9 +51,10 @@ enum EvalCommand {
         /// Tasks: follow, home, or both.
         #[arg(long, default_value = "both", value_parser = parse_tasks)]
         task: TaskSet,
-        /// Settings: `base` (n = 0.2, J = 30), `noise=N` (actuation noise) or
-        /// `r=R` (execution world variant, demonstrations at 0.5); repeat
-        /// or separate with commas for several.
+        /// Settings: `base` (n = 0.2, J = 30), `noise=N` (actuation noise),
+        /// `length=X` (J = 30 X, T = ceil(4 J / 3)) or `r=R` (execution
+        /// world variant, demonstrations at 0.5); repeat or separate with
+        /// commas for several.
         #[arg(long = "setting", default_value = "base", value_delimiter = ',', value_parser = parse_setting)]
         settings: Vec<(freeze::Axis, f64)>,
         /// Episodes per scene, task and setting.
@@ -168,6 +169,17 @@ fn parse_setting(s: &str) -> Result<(freeze::Axis, f64), String> {
     match s.split_once('=') {
         None if s == "base" => Ok((freeze::Axis::Base, 0.0)),
         Some(("noise", v)) => Ok((freeze::Axis::Noise, value(v)?)),
+        Some(("length", v)) => {
+            let x = value(v)?;
+            if x > 0.0 && (f64::from(freeze::BASE_J) * x).round() >= 1.0 {
+                Ok((freeze::Axis::PathLength, x))
+            } else {
+                Err(format!(
+                    "setting {s:?}: length is a positive multiple of the base J = {}",
+                    freeze::BASE_J
+                ))
+            }
+        }
         Some(("r", v)) => {
             let r = value(v)?;
             if (0.0..=1.0).contains(&r) {
@@ -177,7 +189,7 @@ fn parse_setting(s: &str) -> Result<(freeze::Axis, f64), String> {
             }
         }
         _ => Err(format!(
-            "unknown setting {s:?} (expected base, noise=N or r=R)"
+            "unknown setting {s:?} (expected base, noise=N, length=X or r=R)"
         )),
     }
 }
@@ -385,4 +397,27 @@ fn trajectories(
     report::write_png(out, &img)?;
     println!("{}", out.display());
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn settings_parse_and_bad_ones_say_why() {
+        assert_eq!(parse_setting("base"), Ok((freeze::Axis::Base, 0.0)));
+        assert_eq!(
+            parse_setting("length=2"),
+            Ok((freeze::Axis::PathLength, 2.0))
+        );
+        assert_eq!(parse_setting("noise=0.4"), Ok((freeze::Axis::Noise, 0.4)));
+        let refused = |s: &str, what: &str| {
+            let e = parse_setting(s).unwrap_err();
+            assert!(e.contains(what), "{e:?} should say {what:?}");
+        };
+        refused("length=0", "positive multiple");
+        refused("length=x", "not a number");
+        refused("r=2", "[0, 1]");
+        refused("speed=1", "length=X");
+    }
 }

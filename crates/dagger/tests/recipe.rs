@@ -118,6 +118,7 @@ fn recipe() -> RecipeConfig {
         val_data: Some(f.data.clone()),
         rollouts: Some(f.rollouts.clone()),
         start_phi: None,
+        start_model: None,
         features: f.root.join("features"),
         select: SelectConfig {
             suites: vec![f.suite.clone()],
@@ -290,6 +291,35 @@ fn every_phase_kind_runs_and_a_run_stopped_in_every_phase_ends_as_an_uninterrupt
         assert_eq!(a.chosen, b.chosen, "phase {}", a.name);
     }
     assert_eq!(again.model, report.model);
+
+    // A recipe that continues the finished model: its architecture (the
+    // wider controller, which the train config does not name) and all its
+    // weights, which the phase may go back to.
+    let mut more = recipe();
+    more.start_model = Some(whole.join(MODEL_DIR));
+    more.phase = vec![phase("more", PhaseKind::Train, 2, &[])];
+    let continued = dir.path().join("continued");
+    let r = run(
+        &more,
+        &config_path(dir.path()),
+        &opts,
+        &continued,
+        &never(),
+        &mut |_| {},
+    )
+    .unwrap();
+    let started = r.start_model.as_ref().unwrap();
+    assert_eq!(
+        started.weights_blake3,
+        report.model.as_ref().unwrap().weights_blake3
+    );
+    assert_eq!(r.phases[0].candidates.len(), 2, "the start is a candidate");
+    let run_card = rpf_model::RpfModel::read_card(&continued.join("1-more/model")).unwrap();
+    assert_eq!(run_card.config.gru_hidden, 48);
+    assert_ne!(
+        run_card.weights_blake3, started.weights_blake3,
+        "the phase trained"
+    );
 }
 
 #[test]
@@ -333,6 +363,10 @@ fn a_bad_recipe_is_refused_before_anything_is_made() {
     let mut cfg = recipe();
     cfg.phase.remove(0);
     refused(cfg, "needs a model before it");
+    // A model to continue that is not there.
+    let mut cfg = recipe();
+    cfg.start_model = Some(dir.path().join("no-model"));
+    refused(cfg, "start_model");
 }
 
 #[test]
@@ -349,10 +383,17 @@ fn every_committed_recipe_passes_the_checks_made_before_anything_runs() {
         cfg.val_data.iter_mut().for_each(root);
         cfg.rollouts.iter_mut().for_each(root);
         cfg.start_phi.iter_mut().for_each(root);
+        cfg.start_model.iter_mut().for_each(root);
         cfg.select.suites.iter_mut().for_each(root);
         for variant in [None, Some(rpf_model::Variant::NoVisualMemory)] {
-            rpf_dagger::recipe::check(&cfg, &path, &RecipeOptions { variant })
-                .unwrap_or_else(|e| panic!("{}: {e:?}", path.display()));
+            let checked = rpf_dagger::recipe::check(&cfg, &path, &RecipeOptions { variant });
+            if cfg.start_model.is_some() && variant.is_some() {
+                // A recipe that continues a model has that model's variant.
+                let e = checked.unwrap_err().to_string();
+                assert!(e.contains("cannot continue start_model"), "{e}");
+                continue;
+            }
+            checked.unwrap_or_else(|e| panic!("{}: {e:?}", path.display()));
         }
         n += 1;
     }

@@ -3,7 +3,7 @@
 
 use std::fmt;
 
-use crate::config::DatagenConfig;
+use crate::config::{DatagenConfig, Lengths};
 use crate::error::DatagenError;
 use crate::policy::Behaviour;
 use crate::run::{self, RunOptions};
@@ -72,7 +72,10 @@ impl fmt::Display for DatagenBench {
             c.camera.width,
             c.camera.height,
             c.episodes.j,
-            c.steps(),
+            match c.episodes.j {
+                Lengths::One(j) => c.steps(j).to_string(),
+                Lengths::Mix(_) => "ceil(4 J / 3)".to_string(),
+            },
             self.threads
         )
     }

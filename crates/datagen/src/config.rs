@@ -15,9 +15,12 @@ use crate::error::DatagenError;
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct EpisodeMix {
-    /// Reference length J (actions).
-    pub j: u32,
-    /// Execution steps T; default ceil(4 J / 3).
+    /// Reference length J (actions): one length, or a list each episode
+    /// draws its length from uniformly (`j = [15, 30, 60]`), so that no
+    /// length is the only one a policy sees.
+    pub j: Lengths,
+    /// Execution steps T; default ceil(4 J / 3) of the episode's J. Only
+    /// with a single J.
     #[serde(default)]
     pub t: Option<u32>,
     /// Actuation noise factor n.
@@ -40,6 +43,44 @@ pub struct EpisodeMix {
     /// learned policy's "stop near the goal" a label it sees often enough.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub stay_radius: Option<f64>,
+}
+
+/// Reference lengths of a dataset's episodes.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum Lengths {
+    /// Every episode has this J (written as a plain number, as in every
+    /// config made before lists, so their hashes are unchanged).
+    One(u32),
+    /// Each episode draws its J uniformly from these.
+    Mix(Vec<u32>),
+}
+
+impl Lengths {
+    /// The lengths an episode may have.
+    pub fn values(&self) -> &[u32] {
+        match self {
+            Lengths::One(j) => std::slice::from_ref(j),
+            Lengths::Mix(js) => js,
+        }
+    }
+
+    /// The longest of them.
+    pub fn max(&self) -> u32 {
+        self.values().iter().copied().max().unwrap_or(0)
+    }
+}
+
+impl std::fmt::Display for Lengths {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Lengths::One(j) => write!(f, "{j}"),
+            Lengths::Mix(js) => {
+                let js: Vec<String> = js.iter().map(u32::to_string).collect();
+                write!(f, "one of {}", js.join(", "))
+            }
+        }
+    }
 }
 
 /// The behaviour policy that drives the roll-outs.
@@ -185,11 +226,21 @@ impl DatagenConfig {
                 self.camera.width, self.camera.height
             ));
         }
-        if e.j == 0 {
+        if e.j.values().is_empty() {
+            return Err("episodes.j must name at least one length".into());
+        }
+        if e.j.values().contains(&0) {
             return Err("episodes.j must be positive".into());
         }
         if e.t == Some(0) {
             return Err("episodes.t must be positive".into());
+        }
+        if e.t.is_some() && e.j.values().iter().any(|&j| j != e.j.values()[0]) {
+            return Err(format!(
+                "episodes.t must be left out when episodes.j lists several lengths ({}): \
+                 each episode then has T = ceil(4 J / 3) of its own J",
+                e.j
+            ));
         }
         if !(0.0..1.0).contains(&e.noise) {
             return Err(format!("episodes.noise = {} must be in [0, 1)", e.noise));
@@ -219,11 +270,11 @@ impl DatagenConfig {
         Ok(())
     }
 
-    /// Execution steps T.
-    pub fn steps(&self) -> u32 {
+    /// Execution steps T of an episode of reference length `j`.
+    pub fn steps(&self, j: u32) -> u32 {
         self.episodes
             .t
-            .unwrap_or_else(|| rpf_sim::episode::default_steps(self.episodes.j))
+            .unwrap_or_else(|| rpf_sim::episode::default_steps(j))
     }
 
     /// The content-determining part of the config.

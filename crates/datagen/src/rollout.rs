@@ -11,7 +11,7 @@ use rpf_sim::episode::{ClearanceBucket, Episode, EpisodeConfig, Sampler, Task};
 use rpf_sim::policy::{EpisodeContext, Memory, WorldView, pose_f32, run_policy};
 use rpf_sim::world::World;
 
-use crate::config::DatagenConfig;
+use crate::config::{DatagenConfig, Lengths};
 use crate::error::DatagenError;
 use crate::policy::{Behaviour, BehaviourActor};
 
@@ -79,6 +79,8 @@ pub struct EpisodePlan {
     pub exec_r: f64,
     /// Seed for the episode sampler (and its noise).
     pub seed: u64,
+    /// Reference length J.
+    pub j: u32,
 }
 
 /// Draw the plan of episode `episode` of shard `shard`.
@@ -99,19 +101,27 @@ pub fn plan_episode(cfg: &DatagenConfig, shard: u32, episode: u32) -> EpisodePla
     } else {
         rpf_sim::episode::DEMO_R
     };
+    let seed = rng.next_u64();
+    // Drawn last and only from a list, so that the plans of a single-J
+    // config are those of every dataset made before lists.
+    let j = match &e.j {
+        Lengths::One(j) => *j,
+        Lengths::Mix(js) => js[rng.index(js.len())],
+    };
     EpisodePlan {
         task,
         bucket,
         exec_r,
-        seed: rng.next_u64(),
+        seed,
+        j,
     }
 }
 
-/// Samplers of one house keyed by (task, bucket, exec r); each holds its
-/// own search buffers, so one cache per worker thread.
+/// Samplers of one house keyed by (task, bucket, exec r, J); each holds
+/// its own search buffers, so one cache per worker thread.
 #[derive(Debug, Default)]
 pub struct SamplerCache<'a> {
-    samplers: BTreeMap<(u8, u8, u32), Sampler<'a>>,
+    samplers: BTreeMap<(u8, u8, u32, u32), Sampler<'a>>,
 }
 
 /// The record of one episode's memory (reference and path fields) and
@@ -173,14 +183,19 @@ pub fn make_episode<'a>(
         }
     };
     let (demo, exec) = (view(demo_r)?, view(plan.exec_r)?);
-    let key = (plan.task as u8, plan.bucket as u8, r_key(plan.exec_r));
+    let key = (
+        plan.task as u8,
+        plan.bucket as u8,
+        r_key(plan.exec_r),
+        plan.j,
+    );
     let sampler = match cache.samplers.entry(key) {
         std::collections::btree_map::Entry::Occupied(o) => o.into_mut(),
         std::collections::btree_map::Entry::Vacant(v) => {
             let ec = EpisodeConfig {
                 task: plan.task,
-                j: cfg.episodes.j,
-                t: cfg.steps(),
+                j: plan.j,
+                t: cfg.steps(plan.j),
                 bucket: plan.bucket,
                 demo_r,
                 exec_r: plan.exec_r,

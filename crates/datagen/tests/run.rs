@@ -3,7 +3,7 @@
 use std::fs;
 use std::path::{Path, PathBuf};
 
-use rpf_datagen::config::DatagenConfig;
+use rpf_datagen::config::{DatagenConfig, Lengths};
 use rpf_datagen::policy::Behaviour;
 use rpf_datagen::run::{self, RunOptions};
 use rpf_shards::manifest::{DatasetManifest, ShardStatus, shard_path};
@@ -98,7 +98,9 @@ fn episodes_hold_what_the_schema_promises() {
         let rows = shard::read_all(&shard_path(&o.dataset_dir(&cfg), &e.key)).unwrap();
         assert_eq!(rows.len() as u64, e.rows);
         for r in rows {
-            let (j, steps) = (cfg.episodes.j as usize, cfg.steps() as usize);
+            let j = cfg.episodes.j.max();
+            let steps = cfg.steps(j) as usize;
+            let j = j as usize;
             assert_eq!(r.ref_len(), j);
             assert_eq!(r.steps(), steps);
             assert_eq!((r.width, r.height), (32, 32));
@@ -140,8 +142,63 @@ fn episodes_hold_what_the_schema_promises() {
     assert_eq!(tasks.len(), 2, "the tiny config mixes following and homing");
     // Random actions (20 % of the steps) are often not good ones.
     let st = rpf_datagen::stats::dataset_stats(&m, &o.datasets).unwrap();
-    assert_eq!((st.episodes, st.steps), (8, 8 * cfg.steps() as u64));
+    assert_eq!((st.episodes, st.steps), (8, 8 * cfg.steps(10) as u64));
     assert!(st.good_executed < 1.0 && st.good_executed > 0.5, "{st:?}");
+}
+
+#[test]
+fn a_list_of_lengths_gives_episodes_of_each_with_their_own_t() {
+    let t = tempfile::tempdir().unwrap();
+    let mut cfg = tiny(t.path());
+    cfg.name = "tiny-lengths".into();
+    cfg.episodes.j = Lengths::Mix(vec![6, 12]);
+    cfg.episodes.t = None;
+    cfg.shards_per_house = 2;
+    let o = opts(t.path());
+    make(&cfg, &o);
+    let m = DatasetManifest::read(&o.manifest_path(&cfg)).unwrap();
+    let mut lengths = std::collections::BTreeSet::new();
+    for e in &m.shards {
+        for r in shard::read_all(&shard_path(&o.dataset_dir(&cfg), &e.key)).unwrap() {
+            let j = r.ref_len();
+            assert!(j == 6 || j == 12, "J = {j}");
+            assert_eq!(r.path_actions.len(), j);
+            assert_eq!(
+                r.steps(),
+                rpf_sim::episode::default_steps(j as u32) as usize
+            );
+            lengths.insert(j);
+        }
+    }
+    assert_eq!(lengths.len(), 2, "16 episodes draw both lengths");
+    // A single length is still written as a plain number, so the content
+    // of every config made before lists (and its shard keys) is unchanged.
+    let one = tiny(t.path());
+    assert_eq!(one.episodes.j, Lengths::One(10));
+    let text = toml::to_string(&one.episodes).unwrap();
+    assert!(text.starts_with("j = 10\n"), "{text}");
+}
+
+#[test]
+fn a_t_beside_several_lengths_is_refused() {
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/datagen/tiny.toml"),
+    )
+    .unwrap()
+    .replace("j = 10", "j = [10, 20]");
+    let err = DatagenConfig::parse(&text, Path::new("lengths.toml")).unwrap_err();
+    let msg = err.to_string();
+    assert!(
+        msg.contains("lengths.toml") && msg.contains("episodes.t must be left out"),
+        "{msg}"
+    );
+    let ok = text.replace("t = 14\n", "");
+    let cfg = DatagenConfig::parse(&ok, Path::new("lengths.toml")).unwrap();
+    assert_eq!(cfg.episodes.j, Lengths::Mix(vec![10, 20]));
+    let zero = ok.replace("j = [10, 20]", "j = [10, 0]");
+    assert!(DatagenConfig::parse(&zero, Path::new("z.toml")).is_err());
+    let empty = ok.replace("j = [10, 20]", "j = []");
+    assert!(DatagenConfig::parse(&empty, Path::new("e.toml")).is_err());
 }
 
 #[test]

@@ -155,6 +155,12 @@ pub struct RecipeConfig {
     /// perception weights), the rest of the network new.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub start_phi: Option<PathBuf>,
+    /// A saved model the recipe continues, whole (phi and controller, its
+    /// architecture and variant): the first phase starts from all of its
+    /// weights, e.g. to go on training a committed model on new data. Not
+    /// with `start_phi`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub start_model: Option<PathBuf>,
     /// Root of the feature cache of the frozen phases.
     #[serde(default = "default_features")]
     pub features: PathBuf,
@@ -194,7 +200,10 @@ impl RecipeConfig {
         if self.select.suites.is_empty() {
             return Err("select.suites names no validation suite".into());
         }
-        let mut has_model = self.start_phi.is_some();
+        if self.start_phi.is_some() && self.start_model.is_some() {
+            return Err("give start_phi or start_model, not both".into());
+        }
+        let mut has_model = self.start_phi.is_some() || self.start_model.is_some();
         for (i, p) in self.phase.iter().enumerate() {
             let at = |m: String| format!("phase {} ({:?}): {m}", i + 1, p.name);
             if !valid_name(&p.name) {
@@ -228,10 +237,11 @@ impl RecipeConfig {
             if p.fresh_controller && p.kind != PhaseKind::Frozen {
                 return Err(at("fresh_controller is for frozen phases".into()));
             }
-            let starts_new = (i == 0 && p.kind == PhaseKind::Train) || p.fresh_controller;
+            let starts_new = (i == 0 && p.kind == PhaseKind::Train && self.start_model.is_none())
+                || p.fresh_controller;
             if !p.model.is_empty() && !starts_new {
                 return Err(at(
-                    "model overrides need a network that starts new (the first train phase, or fresh_controller)".into(),
+                    "model overrides need a network that starts new (the first train phase without start_model, or fresh_controller)".into(),
                 ));
             }
             if let Some(m) = p
@@ -244,7 +254,7 @@ impl RecipeConfig {
             let needs_model = p.kind != PhaseKind::Train;
             if needs_model && !has_model {
                 return Err(at(format!(
-                    "a {} phase needs a model before it (an earlier phase or start_phi)",
+                    "a {} phase needs a model before it (an earlier phase, start_phi or start_model)",
                     p.kind.as_str()
                 )));
             }
@@ -295,6 +305,7 @@ mod tests {
             val_data: None,
             rollouts: Some("r.toml".into()),
             start_phi: None,
+            start_model: None,
             features: default_features(),
             select: SelectConfig {
                 suites: vec!["v.json".into()],
@@ -357,6 +368,30 @@ mod tests {
         let mut r = recipe(vec![phase("a", Train)]);
         r.select.suites.clear();
         refused(r, "select.suites");
+        let mut r = recipe(vec![phase("a", Train)]);
+        r.start_phi = Some("m".into());
+        r.start_model = Some("m".into());
+        refused(r, "not both");
+        // A started model has its architecture: no model overrides on it.
+        let mut p = phase("a", Train);
+        p.model = vec!["model.gru_hidden=256".into()];
+        let mut r = recipe(vec![p]);
+        r.start_model = Some("m".into());
+        refused(r, "starts new");
+    }
+
+    #[test]
+    fn a_started_model_lets_the_first_phase_need_one() {
+        use PhaseKind::*;
+        let mut r = recipe(vec![phase("a", Cache), phase("b", FrozenDagger)]);
+        refused_needs_model(&r);
+        r.start_model = Some("m".into());
+        assert_eq!(r.check(), Ok(()));
+    }
+
+    fn refused_needs_model(r: &RecipeConfig) {
+        let e = r.check().unwrap_err();
+        assert!(e.contains("needs a model before it"), "{e}");
     }
 
     #[test]

@@ -5,7 +5,8 @@
 //! starting from the model the phase before it chose:
 //!
 //! - `train`: the whole network on the data so far (the first phase from
-//!   fresh weights, or from phi of `start_phi`);
+//!   fresh weights, from phi of `start_phi`, or from all of `start_model`,
+//!   a saved model the recipe continues);
 //! - `dagger`: rounds of roll-outs by the current model mixed with the
 //!   expert, each labelled, added to the data and trained on;
 //! - `cache`: phi's features of all the data, computed once;

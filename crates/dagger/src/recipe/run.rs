@@ -186,6 +186,9 @@ pub struct RecipeReport {
     pub variant: Variant,
     /// The saved model whose phi the first phase started from.
     pub start_phi: Option<Candidate>,
+    /// The saved model the recipe continued (all its weights).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub start_model: Option<Candidate>,
     /// The data made first (None until it is).
     pub data: Option<DataRecord>,
     /// The finished phases.
@@ -267,7 +270,8 @@ struct State {
     parts: Vec<DatasetManifest>,
     /// The manifest of all of it.
     data: PathBuf,
-    /// The current model (None before the first phase without start_phi).
+    /// The current model (None before the first phase without start_phi
+    /// or start_model).
     model: Option<Candidate>,
     /// `model.*` overrides in force.
     model_overrides: Vec<String>,
@@ -589,6 +593,31 @@ fn publish(out: &Path, chosen: &Candidate) -> Result<Candidate, DaggerError> {
     })
 }
 
+/// The `model.*` overrides that give a train config the architecture of
+/// `start_model` (every field of its config but the variant, which the
+/// recipe sets, and the seed, which a run's root seed gives).
+fn start_model_overrides(
+    cfg: &RecipeConfig,
+    config: &Path,
+) -> Result<(Vec<String>, Option<Variant>), DaggerError> {
+    let Some(dir) = &cfg.start_model else {
+        return Ok((Vec::new(), None));
+    };
+    let card =
+        RpfModel::read_card(dir).map_err(|e| err_config(config, format!("start_model: {e}")))?;
+    let value = toml::Value::try_from(&card.config)
+        .map_err(|e| err_config(config, format!("start_model: {e}")))?;
+    let toml::Value::Table(fields) = value else {
+        return Err(err_config(config, "start_model: its config is not a table"));
+    };
+    let overrides = fields
+        .iter()
+        .filter(|(k, _)| k.as_str() != "variant" && k.as_str() != "seed")
+        .map(|(k, v)| format!("model.{k}={v}"))
+        .collect();
+    Ok((overrides, Some(card.config.variant)))
+}
+
 /// Read and check everything the recipe names (see [`run`]); the scenes
 /// of the selection suites are resolved (missing houses generated) only
 /// when `resolve` is set.
@@ -601,7 +630,23 @@ fn open<'a>(
 ) -> Result<(Recipe<'a>, DatagenConfig, Option<DatagenConfig>), DaggerError> {
     cfg.check().map_err(|m| err_config(config, m))?;
     let base = cfg.read_train(&[])?;
-    let variant = opts.variant.unwrap_or(base.model.config.variant);
+    let (start_overrides, start_variant) = start_model_overrides(cfg, config)?;
+    if let (Some(asked), Some(has)) = (opts.variant, start_variant)
+        && asked != has
+    {
+        return Err(err_config(
+            config,
+            format!(
+                "--variant {} cannot continue start_model, a {} model",
+                asked.name(),
+                has.name()
+            ),
+        ));
+    }
+    let variant = opts
+        .variant
+        .or(start_variant)
+        .unwrap_or(base.model.config.variant);
     let data_cfg = read_datagen(&cfg.data)?;
     let val_cfg = cfg.val_data.as_deref().map(read_datagen).transpose()?;
     let rollouts = cfg.rollouts.as_deref().map(read_datagen).transpose()?;
@@ -642,10 +687,13 @@ fn open<'a>(
             "a recipe's train config sets no model.init, model.init_phi or [features]: the recipe chooses each run's start and which runs freeze phi",
         ));
     }
-    let mut model_overrides: Vec<String> = Vec::new();
+    let mut model_overrides: Vec<String> = start_overrides;
     for (i, p) in cfg.phase.iter().enumerate() {
         if p.kind.trains() {
             let start = match (i, p.kind, &cfg.start_phi) {
+                (0, PhaseKind::Train, _) if cfg.start_model.is_some() => {
+                    Start::Init(probe.to_path_buf())
+                }
                 (0, PhaseKind::Train, None) => Start::Fresh,
                 (0, PhaseKind::Train, Some(m)) => Start::Phi(m.clone()),
                 _ if p.fresh_controller => Start::Phi(probe.to_path_buf()),
@@ -690,6 +738,11 @@ pub fn run(
         Some(dir) => Some(recipe.select(dir, on_event)?),
         None => None,
     };
+    let start_model = match &cfg.start_model {
+        Some(dir) => Some(recipe.select(dir, on_event)?),
+        None => None,
+    };
+    let (start_overrides, _) = start_model_overrides(cfg, config)?;
 
     std::fs::create_dir_all(out).map_err(|e| err_config(out, e))?;
     let config_hash = rpf_core::canonical_hash("rpf recipe v1", &(cfg, variant.name()))
@@ -727,6 +780,7 @@ pub fn run(
         config_hash,
         variant,
         start_phi: start_phi.clone(),
+        start_model: start_model.clone(),
         data: None,
         phases: Vec::new(),
         partial: None,
@@ -784,8 +838,8 @@ pub fn run(
     let mut state = State {
         data: expert.data.clone(),
         parts: vec![expert.manifest],
-        model: start_phi,
-        model_overrides: Vec::new(),
+        model: start_model.or(start_phi),
+        model_overrides: start_overrides,
         rounds: 0,
     };
     // The measured and estimated seconds of the phases run in this process.
@@ -895,8 +949,13 @@ fn run_phase(
             let dir = recipe.run_dir(index, phase, None);
             let from = state.model.as_ref().map(|m| m.model.clone());
             let start = match (phase.kind, phase.fresh_controller, from) {
-                // The first phase: fresh weights, or phi from start_phi.
-                (PhaseKind::Train, _, Some(m)) if index == 1 => Start::Phi(m),
+                // The first phase: fresh weights, phi from start_phi, or
+                // all of start_model.
+                (PhaseKind::Train, _, Some(m))
+                    if index == 1 && recipe.cfg.start_model.is_none() =>
+                {
+                    Start::Phi(m)
+                }
                 (_, true, Some(m)) => Start::Phi(m),
                 (_, _, Some(m)) => Start::Init(m),
                 (_, _, None) => Start::Fresh,
@@ -1007,7 +1066,8 @@ fn run_phase(
     // A network that starts new (the first phase, which may take phi of
     // start_phi, or a fresh controller) does not go back to the model it
     // took weights from.
-    let starts_new = phase.fresh_controller || (index == 1 && phase.kind == PhaseKind::Train);
+    let starts_new = phase.fresh_controller
+        || (index == 1 && phase.kind == PhaseKind::Train && recipe.cfg.start_model.is_none());
     if phase.choose == Choose::Best
         && !starts_new
         && let Some(m) = &incoming
