@@ -13,7 +13,7 @@ TRAIN_HOUSES ?= 8
 VAL_HOUSES ?= 2
 TEST_HOUSES ?= 10
 
-.PHONY: all build quick quick-eval reproduce scenes python test-python eval eval-baselines eval-rpf report trajectories \
+.PHONY: all build quick quick-eval reproduce scenes python python-torch torch-example test-python eval eval-baselines eval-rpf report trajectories \
 	paper paper-data paper-train test lint fmt bench
 
 all: quick
@@ -130,6 +130,20 @@ python:
 	$(PY_VENV)/bin/pip install -q "maturin>=1.8,<2" "numpy>=1.21" "gymnasium>=1.1" "pytest>=8"
 	cd python && VIRTUAL_ENV=$(PY_VENV) PATH="$(PY_VENV)/bin:$$PATH" \
 		CARGO_TARGET_DIR=$(abspath $(or $(CARGO_TARGET_DIR),target)) maturin develop --release --locked
+
+# PyTorch into the package's environment, for python/examples/ (not
+# needed by anything else; `make test` runs the example's test where it is
+# installed).
+python-torch: python
+	$(PY_VENV)/bin/pip install -q "torch>=2.2"
+
+# The PyTorch example on the default dataset: behaviour cloning of a small
+# network, two DAgger rounds of its own roll-outs in rpf.VectorEnv, then
+# base-follow through rpf.evaluate, into runs/bc-torch/results.
+torch-example: python-torch build
+	$(RPF) datagen --config configs/datagen/default.toml
+	$(PY_VENV)/bin/python python/examples/bc_torch.py --manifest manifests/datasets/default.json \
+		--suite manifests/eval/base-follow.json --out runs/bc-torch/results
 
 test-python: python
 	$(CARGO) fmt --manifest-path python/Cargo.toml -- --check

@@ -179,8 +179,9 @@ class VectorEnv(gym.vector.VectorEnv):
     """``n`` environments stepped together in Rust threads: a
     ``gymnasium.vector.VectorEnv``.
 
-    The same arguments as :class:`PathFollowEnv` (a scene directory or a
-    manifest, and ``memory``) plus ``threads`` (default: all cores). The
+    The same arguments as :class:`PathFollowEnv` (a scene directory, a
+    generated house id or a manifest, and ``memory``) plus ``threads``
+    (default: all cores). The
     GIL is released while the environments step, so Python may prepare the
     next actions meanwhile.
 
@@ -217,6 +218,7 @@ class VectorEnv(gym.vector.VectorEnv):
         task: str = "follow",
         *,
         manifest: Optional[str] = None,
+        house: Optional[str] = None,
         scenes_root: str = "datasets/scenes",
         j: int = 30,
         t: Optional[int] = None,
@@ -228,8 +230,10 @@ class VectorEnv(gym.vector.VectorEnv):
         threads: Optional[int] = None,
         memory: str = "observation",
     ) -> None:
-        if (scene is None) == (manifest is None):
-            raise ValueError("give exactly one of scene= and manifest=")
+        if sum(x is not None for x in (scene, manifest, house)) != 1:
+            raise ValueError("give exactly one of scene=, house= and manifest=")
+        if house is not None:
+            scene = str(_core.generated_house(house, Path(scenes_root)))
         if manifest is not None:
             self._core = _core.VecEnv.from_manifest(
                 n, str(manifest), str(scenes_root), threads, memory

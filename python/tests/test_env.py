@@ -303,4 +303,9 @@ def test_a_generated_house_by_id(tmp_path):
     assert info["scene"] == "val-0001" and (tmp_path / "val" / "val-0001" / "scene.toml").is_file()
     with pytest.raises(ValueError, match="not a generated house id"):
         rpf.PathFollowEnv(house="kitchen", scenes_root=tmp_path)
+    venv = rpf.VectorEnv(2, house="val-0001", scenes_root=tmp_path, threads=1)
+    _, infos = venv.reset(seed=3)
+    assert list(infos["scene"]) == ["val-0001", "val-0001"]
+    with pytest.raises(ValueError, match="exactly one of"):
+        rpf.VectorEnv(2, house="val-0001", manifest=TINY, scenes_root=tmp_path)
 
