@@ -4,7 +4,7 @@ use std::path::{Path, PathBuf};
 
 use rpf_core::ContentHash;
 use rpf_scenes::Split;
-use rpf_scenes::house::{self, HouseStyle};
+use rpf_scenes::house::{self, HouseSize, HouseStyle};
 use rpf_scenes::render::Camera;
 use rpf_sim::episode::ClearanceBucket;
 use serde::{Deserialize, Serialize};
@@ -115,6 +115,11 @@ pub struct DatagenConfig {
     /// Omitted: textured houses only.
     #[serde(default = "default_styles", skip_serializing_if = "is_textured_only")]
     pub styles: Vec<HouseStyle>,
+    /// Size class of the houses (`standard`, the default, or `large`: 8-12
+    /// rooms, which hold the reference paths of 60-90 actions that standard
+    /// houses do not). Omitted: standard houses.
+    #[serde(default, skip_serializing_if = "HouseSize::is_standard")]
+    pub size: HouseSize,
     /// Shards per house.
     pub shards_per_house: u32,
     /// Episodes per shard.
@@ -309,13 +314,7 @@ impl DatagenConfig {
     /// Directory of house `h` of the config under `scenes`.
     pub fn house_dir(&self, h: u32) -> PathBuf {
         let (style, i) = self.house(h);
-        house::house_dir_styled(
-            &self.scenes,
-            self.split,
-            i,
-            house::HouseSize::Standard,
-            style,
-        )
+        house::house_dir_styled(&self.scenes, self.split, i, self.size, style)
     }
 
     /// Number of shards.

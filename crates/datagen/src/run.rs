@@ -117,8 +117,7 @@ fn ensure_house(cfg: &DatagenConfig, i: u32) -> Result<PathBuf, DatagenError> {
     let dir = cfg.house_dir(i);
     if !dir.is_dir() {
         let (style, k) = cfg.house(i);
-        let size = house::HouseSize::Standard;
-        house::generate_split_styled(&cfg.scenes, cfg.split, size, style, k..k + 1, &|| {})?;
+        house::generate_split_styled(&cfg.scenes, cfg.split, cfg.size, style, k..k + 1, &|| {})?;
     }
     Ok(dir)
 }

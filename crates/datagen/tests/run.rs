@@ -336,6 +336,50 @@ fn shards_made_by_separate_jobs_gather_into_the_full_manifest() {
 }
 
 #[test]
+fn large_houses_hold_references_that_standard_ones_cannot() {
+    use rpf_scenes::house::HouseSize;
+    let t = tempfile::tempdir().unwrap();
+    let o = opts(t.path());
+    let mut large = tiny(t.path());
+    large.name = "tiny-large".into();
+    large.size = HouseSize::Large;
+    large.episodes.j = Lengths::Mix(vec![60, 90]);
+    large.episodes.t = None;
+    let report = make(&large, &o);
+    assert_eq!(report.episodes, 8);
+    let m = DatasetManifest::read(&o.manifest_path(&large)).unwrap();
+    let ids: Vec<String> = m.shards.iter().map(|s| s.scenes[0].id.clone()).collect();
+    assert_eq!(ids, ["train-large-0000", "train-large-0001"]);
+    assert!(
+        t.path()
+            .join("scenes/train/train-large-0001/scene.toml")
+            .is_file()
+    );
+    // Every episode's reference has one of the listed lengths.
+    for e in &m.shards {
+        for r in shard::read_all(&shard_path(&o.dataset_dir(&large), &e.key)).unwrap() {
+            assert!(
+                r.ref_len() == 60 || r.ref_len() == 90,
+                "J = {}",
+                r.ref_len()
+            );
+        }
+    }
+    // The size is written only when it is not the default, so every
+    // standard config keeps its hash; the two sizes' data differ.
+    let plain = tiny(t.path());
+    assert!(!toml::to_string(&plain).unwrap().contains("size"));
+    assert!(
+        toml::to_string(&large)
+            .unwrap()
+            .contains("size = \"large\"")
+    );
+    let mut same = tiny(t.path());
+    same.size = HouseSize::Large;
+    assert_ne!(plain.hash(), same.hash());
+}
+
+#[test]
 fn styles_add_their_own_houses_and_textured_only_keeps_the_old_shards() {
     use rpf_scenes::house::HouseStyle;
     let t = tempfile::tempdir().unwrap();
