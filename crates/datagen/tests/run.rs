@@ -336,7 +336,7 @@ fn shards_made_by_separate_jobs_gather_into_the_full_manifest() {
 }
 
 #[test]
-fn large_houses_hold_references_that_standard_ones_cannot() {
+fn a_large_house_config_makes_large_houses_with_references_of_60_and_90_actions() {
     use rpf_scenes::house::HouseSize;
     let t = tempfile::tempdir().unwrap();
     let o = opts(t.path());
