@@ -45,6 +45,22 @@ enum Command {
     Bench(bench_cmd::BenchArgs),
 }
 
+/// Output piped into a reader that stops early (`rpf scenes info ... |
+/// head`) ends the process quietly with 141 (128 + SIGPIPE, as a shell
+/// tool killed by the signal) instead of a panic and its backtrace.
+fn quiet_on_closed_stdout() {
+    let default = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        let closed = info.payload_as_str().is_some_and(|m| {
+            m.starts_with("failed printing to stdout") && m.contains("os error 32")
+        });
+        if closed {
+            std::process::exit(141);
+        }
+        default(info);
+    }));
+}
+
 /// Exit status: 0 on success, 1 on an error; `rpf train` stopped by a
 /// signal (and `rpf dagger`, `rpf recipe`) exits with 128 + its number (130 for SIGINT,
 /// 143 for SIGTERM).
@@ -56,6 +72,7 @@ fn main() -> Result<ExitCode> {
         )
         .with_writer(std::io::stderr)
         .init();
+    quiet_on_closed_stdout();
     let cli = Cli::parse();
     if let Some(n) = cli.threads {
         rayon::ThreadPoolBuilder::new()

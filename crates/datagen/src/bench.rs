@@ -31,7 +31,7 @@ pub fn bench(
     houses: u32,
     shards: u32,
 ) -> Result<DatagenBench, DatagenError> {
-    cfg.houses = houses;
+    cfg.houses = houses.into();
     cfg.shards_per_house = shards;
     let tmp = std::env::temp_dir().join(format!("rpf-bench-datagen-{}", std::process::id()));
     cfg.scenes = tmp.join("scenes");

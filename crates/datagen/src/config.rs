@@ -83,6 +83,47 @@ impl std::fmt::Display for Lengths {
     }
 }
 
+/// Which houses of the split (per style) a dataset uses.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum Houses {
+    /// Houses `0..n` (written as a plain number, as in every config made
+    /// before lists, so their hashes are unchanged).
+    Count(u32),
+    /// These house indices, in this order (e.g. the large houses that hold
+    /// references of 90 actions: `houses = [0, 1, 2, 3, 4, 7]`).
+    List(Vec<u32>),
+}
+
+impl Houses {
+    /// Number of houses (of each style).
+    pub fn len(&self) -> u32 {
+        match self {
+            Houses::Count(n) => *n,
+            Houses::List(v) => v.len() as u32,
+        }
+    }
+
+    /// Whether there are none.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Index in its split of the `i`-th house (`i < len()`).
+    pub fn index(&self, i: u32) -> u32 {
+        match self {
+            Houses::Count(_) => i,
+            Houses::List(v) => v[i as usize],
+        }
+    }
+}
+
+impl From<u32> for Houses {
+    fn from(n: u32) -> Self {
+        Houses::Count(n)
+    }
+}
+
 /// The behaviour policy that drives the roll-outs.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -108,10 +149,12 @@ pub struct DatagenConfig {
     pub scenes: PathBuf,
     /// Split of the houses.
     pub split: Split,
-    /// Houses `0..houses` of the split, of every style in `styles`.
-    pub houses: u32,
+    /// Houses of the split, of every style in `styles`: a count `n`
+    /// (houses `0..n`) or a list of house indices.
+    pub houses: Houses,
     /// House styles, `houses` houses of each, in this order (house `h` of
-    /// the config is house `h % houses` of style `styles[h / houses]`).
+    /// the config is the `h % n`-th house of style `styles[h / n]`, for
+    /// `n` houses).
     /// Omitted: textured houses only.
     #[serde(default = "default_styles", skip_serializing_if = "is_textured_only")]
     pub styles: Vec<HouseStyle>,
@@ -207,8 +250,14 @@ impl DatagenConfig {
         if self.name.is_empty() || self.name.contains(['/', '\\']) || self.name.starts_with('.') {
             return Err(format!("name {:?} must be a plain file name", self.name));
         }
-        if self.houses == 0 || self.shards_per_house == 0 || self.episodes_per_shard == 0 {
+        if self.houses.is_empty() || self.shards_per_house == 0 || self.episodes_per_shard == 0 {
             return Err("houses, shards_per_house and episodes_per_shard must be positive".into());
+        }
+        if let Houses::List(v) = &self.houses {
+            let mut seen = std::collections::BTreeSet::new();
+            if let Some(d) = v.iter().find(|&&i| !seen.insert(i)) {
+                return Err(format!("houses lists house {d} twice"));
+            }
         }
         if self.styles.is_empty() {
             return Err("styles must name at least one house style".into());
@@ -303,12 +352,13 @@ impl DatagenConfig {
 
     /// Number of houses, all styles together.
     pub fn total_houses(&self) -> u32 {
-        self.houses * self.styles.len() as u32
+        self.houses.len() * self.styles.len() as u32
     }
 
     /// Style and index in its split of house `h` of the config.
     pub fn house(&self, h: u32) -> (HouseStyle, u32) {
-        (self.styles[(h / self.houses) as usize], h % self.houses)
+        let n = self.houses.len();
+        (self.styles[(h / n) as usize], self.houses.index(h % n))
     }
 
     /// Directory of house `h` of the config under `scenes`.

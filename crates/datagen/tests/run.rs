@@ -435,6 +435,57 @@ fn styles_add_their_own_houses_and_textured_only_keeps_the_old_shards() {
 }
 
 #[test]
+fn a_list_of_houses_takes_exactly_those_houses_and_a_count_keeps_its_hash() {
+    use rpf_datagen::config::Houses;
+    let t = tempfile::tempdir().unwrap();
+    let o = opts(t.path());
+    let plain = tiny(t.path());
+    make(&plain, &o);
+    let before = shard_files(&o, &plain);
+    // A count is written as a plain number, as before lists existed.
+    assert!(toml::to_string(&plain).unwrap().contains("houses = 2\n"));
+    // [0, 1] is the same houses in the same order: the same shard files.
+    let mut listed = tiny(t.path());
+    listed.houses = Houses::List(vec![0, 1]);
+    make(&listed, &o);
+    assert_eq!(shard_files(&o, &listed), before);
+    // [3, 1]: house 3, then house 1 (generated as needed), nothing else.
+    let mut picked = tiny(t.path());
+    picked.name = "tiny-picked".into();
+    picked.houses = Houses::List(vec![3, 1]);
+    assert_eq!(picked.total_houses(), 2);
+    let report = make(&picked, &o);
+    assert_eq!(report.episodes, 8);
+    let m = DatasetManifest::read(&o.manifest_path(&picked)).unwrap();
+    let ids: Vec<String> = m.shards.iter().map(|s| s.scenes[0].id.clone()).collect();
+    assert_eq!(ids, ["train-0003", "train-0001"]);
+    for e in &m.shards {
+        let id = &e.scenes[0].id;
+        for r in shard::read_all(&shard_path(&o.dataset_dir(&picked), &e.key)).unwrap() {
+            assert_eq!(&r.scene_id, id);
+        }
+    }
+    // The list is read from TOML; an empty list or a house listed twice
+    // is refused, naming the file.
+    let src = fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/datagen/tiny.toml"),
+    )
+    .unwrap();
+    let p = Path::new("configs/datagen/listed.toml");
+    let cfg = DatagenConfig::parse(&src.replace("houses = 2", "houses = [3, 1]"), p).unwrap();
+    assert_eq!(cfg.houses, Houses::List(vec![3, 1]));
+    for bad in ["houses = []", "houses = [1, 4, 1]"] {
+        let e = DatagenConfig::parse(&src.replace("houses = 2", bad), p)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("houses") && e.contains("listed.toml"),
+            "{bad}: {e}"
+        );
+    }
+}
+
+#[test]
 fn bad_configs_are_refused_with_the_file_name() {
     let p = Path::new("configs/datagen/broken.toml");
     let text = fs::read_to_string(
