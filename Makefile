@@ -13,7 +13,7 @@ TRAIN_HOUSES ?= 8
 VAL_HOUSES ?= 2
 TEST_HOUSES ?= 10
 
-.PHONY: all build quick quick-eval reproduce scenes python python-torch torch-example test-python eval eval-baselines eval-rpf report trajectories \
+.PHONY: all build quick quick-eval reproduce scenes furniture python python-torch torch-example test-python eval eval-baselines eval-rpf report trajectories \
 	paper paper-data paper-train test lint fmt bench
 
 all: quick
@@ -53,6 +53,13 @@ scenes: build
 	$(RPF) scenes generate --split train --count $(TRAIN_HOUSES) --out $(SCENES)
 	$(RPF) scenes generate --split val --count $(VAL_HOUSES) --out $(SCENES)
 	$(RPF) scenes generate --split test --count $(TEST_HOUSES) --out $(SCENES)
+
+# The real furniture models of the `furnished` house style (optional):
+# Debian's sweethome3d-furniture package, checked by sha256 and unpacked
+# into datasets/furniture (about 380 MB), then the catalog listed.
+furniture: build
+	tools/install-furniture.sh datasets/furniture
+	$(RPF) scenes furniture --catalog datasets/furniture
 
 # Evaluation on the committed frozen manifests (test houses are regenerated
 # from their seeds where missing and checked by content hash). Each

@@ -29,6 +29,9 @@ enum BenchCommand {
         /// Houses to average over (train split, indices 0..houses).
         #[arg(long, default_value_t = 3)]
         houses: u32,
+        /// House style (textured, painted, open, flat, furnished).
+        #[arg(long, default_value = "textured")]
+        style: rpf_scenes::house::HouseStyle,
         /// Seconds of rendering per house and resolution.
         #[arg(long, default_value_t = 2.0)]
         seconds: f64,
@@ -86,8 +89,15 @@ pub fn parse_bucket(s: &str) -> Result<ClearanceBucket, String> {
 pub fn run(args: BenchArgs) -> Result<()> {
     match args.command {
         BenchCommand::Generate { count } => println!("{}", rpf_scenes::bench::generate(count)?),
-        BenchCommand::Render { houses, seconds } => {
-            println!("{}", rpf_scenes::bench::render(houses, seconds)?)
+        BenchCommand::Render {
+            houses,
+            style,
+            seconds,
+        } => {
+            println!(
+                "{}",
+                rpf_scenes::bench::render_styled(houses, style, seconds)?
+            )
         }
         BenchCommand::Model {
             preset,

@@ -30,13 +30,28 @@ enum ScenesCommand {
         /// Size class: standard (3-8 rooms) or large (8-12 rooms).
         #[arg(long, default_value = "standard", value_parser = parse_size)]
         size: house::HouseSize,
-        /// Style: textured, painted (flat neutral paint, halls, narrow doors)
-        /// or open (open-plan flats in cool flat colours).
+        /// Style: textured, painted (flat neutral paint, halls, narrow doors),
+        /// open (open-plan flats in cool flat colours) or furnished (painted,
+        /// with real furniture models of the catalog `make furniture`
+        /// installs; RPF_FURNITURE names another).
         #[arg(long, default_value = "textured")]
         style: house::HouseStyle,
         /// Root directory of generated scenes.
         #[arg(long, default_value = "datasets/scenes")]
         out: PathBuf,
+    },
+    /// List a furniture catalog (the real models of `furnished` houses):
+    /// models of each kind, entries left out and why, content hash.
+    Furniture {
+        /// Catalog directory (Sweet Home 3D libraries).
+        #[arg(long, default_value = rpf_scenes::house::catalog::DEFAULT_ROOT)]
+        catalog: PathBuf,
+        /// Also list every model (kind, name, triangles, library, author).
+        #[arg(long)]
+        models: bool,
+        /// Also list every entry left out, with the reason.
+        #[arg(long)]
+        skipped: bool,
     },
     /// Print a scene's id, content hash, size and free space.
     Info {
@@ -320,6 +335,50 @@ pub fn run(args: ScenesArgs) -> Result<()> {
                 "{}: {} texture images replaced by their mean colours, content hash {}",
                 s.meta.id, replaced, s.content_hash
             );
+        }
+        ScenesCommand::Furniture {
+            catalog,
+            models,
+            skipped,
+        } => {
+            let c = house::Catalog::open(&catalog)
+                .with_context(|| format!("reading furniture catalog {}", catalog.display()))?;
+            println!("catalog:      {}", c.root().display());
+            println!("content hash: {}", c.hash());
+            println!(
+                "models:       {} usable, {} entries left out",
+                c.models().len(),
+                c.skipped.len()
+            );
+            for (kind, n) in c.counts() {
+                println!("  {kind:<13} {n}");
+            }
+            let mut licences: Vec<(&str, &str)> = c
+                .models()
+                .iter()
+                .map(|m| (m.library.as_str(), m.licence.as_str()))
+                .collect();
+            licences.dedup();
+            for (lib, licence) in licences {
+                println!("licence of {lib}: {licence}");
+            }
+            if models {
+                for m in c.models() {
+                    println!(
+                        "{:<13} {:<32} {:>5} triangles  {}  by {}",
+                        m.kind,
+                        m.name,
+                        m.triangle_count(),
+                        m.library,
+                        m.creator
+                    );
+                }
+            }
+            if skipped {
+                for (what, why) in &c.skipped {
+                    println!("left out: {what}: {why}");
+                }
+            }
         }
         ScenesCommand::Hash { scene } => {
             let h = rpf_scenes::content_hash(&scene)

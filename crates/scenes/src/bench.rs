@@ -69,8 +69,24 @@ pub struct RenderBench {
 /// `houses` generated training houses (world variant r = 0.5), `seconds`
 /// per house and resolution.
 pub fn render(houses: u32, seconds: f64) -> Result<RenderBench, SceneError> {
+    render_styled(houses, house::HouseStyle::Textured, seconds)
+}
+
+/// [`render`] on the training houses of a style.
+pub fn render_styled(
+    houses: u32,
+    style: house::HouseStyle,
+    seconds: f64,
+) -> Result<RenderBench, SceneError> {
     let scenes = (0..houses)
-        .map(|i| crate::format::load_from(&house::generate_house(Split::Train, i)?))
+        .map(|i| {
+            crate::format::load_from(&house::generate_house_styled(
+                Split::Train,
+                i,
+                house::HouseSize::Standard,
+                style,
+            )?)
+        })
         .collect::<Result<Vec<_>, SceneError>>()?;
     let tris: usize = scenes.iter().map(|s| s.triangles.len()).sum();
     let mut rates = Vec::new();

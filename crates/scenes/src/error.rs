@@ -96,6 +96,14 @@ pub enum SceneError {
         /// What is wrong.
         message: String,
     },
+    /// A furniture catalog ([`crate::house::Catalog`]) could not be read.
+    #[error("furniture catalog {}: {message}", path.display())]
+    Catalog {
+        /// The catalog directory or the file at fault.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
     /// A procedurally generated house failed its own checks.
     #[error("house generation failed for seed {seed}: {message}")]
     Generation {

@@ -154,6 +154,12 @@ pub enum HouseStyle {
     /// colour per room, dark floors), wide openings in place of doors,
     /// corridors, sparse furniture, each house's own light.
     Open,
+    /// The painted style's surfaces, palettes, layouts and light, its
+    /// furniture real models where a furniture catalog
+    /// ([`crate::house::Catalog`], `make furniture`) holds one of the
+    /// item's kind: what a home-design application's furniture library
+    /// puts in a home.
+    Furnished,
     /// The textured house of the same split, size and index (same seed,
     /// geometry, furniture and light) with every texture replaced by its
     /// mean colour ([`crate::format::with_mean_colours`]): what is left of
@@ -164,11 +170,12 @@ pub enum HouseStyle {
 impl HouseStyle {
     /// Every style, in the order of their seed ranges (flat houses share
     /// the textured houses' seeds).
-    pub const ALL: [HouseStyle; 4] = [
+    pub const ALL: [HouseStyle; 5] = [
         HouseStyle::Textured,
         HouseStyle::Painted,
         HouseStyle::Open,
         HouseStyle::Flat,
+        HouseStyle::Furnished,
     ];
 
     /// Is this the default style?
@@ -183,6 +190,7 @@ impl HouseStyle {
             HouseStyle::Painted => "painted",
             HouseStyle::Open => "open",
             HouseStyle::Flat => "flat",
+            HouseStyle::Furnished => "furnished",
         }
     }
 }
@@ -194,7 +202,9 @@ impl std::str::FromStr for HouseStyle {
             .into_iter()
             .find(|h| h.as_str() == s)
             .ok_or_else(|| {
-                format!("unknown house style {s:?} (expected textured, painted, open or flat)")
+                format!(
+                    "unknown house style {s:?} (expected textured, painted, open, flat or furnished)"
+                )
             })
     }
 }
@@ -271,6 +281,10 @@ pub struct GeneratorInfo {
     /// Style (omitted for textured houses).
     #[serde(default, skip_serializing_if = "HouseStyle::is_textured")]
     pub style: HouseStyle,
+    /// Content hash of the furniture catalog its real models came from
+    /// (`furnished` houses only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub furniture: Option<rpf_core::ContentHash>,
 }
 
 /// The `scene.toml` sidecar.

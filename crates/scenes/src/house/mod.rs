@@ -19,6 +19,7 @@
 //! textured houses' bytes do not depend on the others.
 
 mod build;
+pub mod catalog;
 mod decor;
 mod furniture;
 mod layout;
@@ -39,6 +40,7 @@ use crate::format::{
 pub use crate::format::{HouseSize, HouseStyle};
 use crate::nav::{NavConfig, NavGrid};
 use build::ObjBuilder;
+pub use catalog::Catalog;
 use furniture::{Item, Palette, Placer};
 use layout::{Layout, WALL_T};
 use palette::{Textures, palette};
@@ -54,7 +56,8 @@ pub const CHECKED_VARIANTS: [f64; 7] = [0.0, 0.1, 0.3, 0.5, 0.7, 0.9, 1.0];
 /// The seed of house `index` of a split. Seeds of different splits, sizes
 /// and styles come from disjoint ranges: standard textured train, val,
 /// test, other houses use k * 2^32 + index for k = 0, 1, 2, 3; large houses
-/// k = 4, 5, 6, 7; painted houses add 8 to k, open ones 16. Flat houses
+/// k = 4, 5, 6, 7; painted houses add 8 to k, open ones 16, furnished ones
+/// 24. Flat houses
 /// are the textured houses of the same seeds, their textures replaced by
 /// mean colours.
 pub fn house_seed(split: Split, index: u32) -> u64 {
@@ -78,6 +81,7 @@ pub fn house_seed_styled(split: Split, index: u32, size: HouseSize, style: House
             HouseStyle::Textured | HouseStyle::Flat => 0,
             HouseStyle::Painted => 8,
             HouseStyle::Open => 16,
+            HouseStyle::Furnished => 24,
         };
     (base << 32) | u64::from(index)
 }
@@ -186,7 +190,48 @@ pub fn generate_house_with(
         let textured = generate_house_with(&textured_id, split, seed, size, HouseStyle::Textured)?;
         return flat_house(&textured, id);
     }
-    let mut spec = paint::spec(style);
+    let catalog = if style == HouseStyle::Furnished {
+        Some(Catalog::shared().map_err(|e| SceneError::Generation {
+            seed,
+            message: format!(
+                "style furnished needs a furniture catalog (`make furniture` installs one in {}; RPF_FURNITURE names another): {e}",
+                catalog::DEFAULT_ROOT
+            ),
+        })?)
+    } else {
+        None
+    };
+    generate_house_furnished_with(id, split, seed, size, style, catalog.as_deref())
+}
+
+/// [`generate_house_with`] with the furniture catalog of a `furnished`
+/// house given (for other styles `catalog` is not used).
+pub fn generate_house_furnished_with(
+    id: &str,
+    split: Split,
+    seed: u64,
+    size: HouseSize,
+    style: HouseStyle,
+    catalog: Option<&Catalog>,
+) -> Result<SceneFiles, SceneError> {
+    if style == HouseStyle::Flat {
+        return generate_house_with(id, split, seed, size, style);
+    }
+    let catalog = if style == HouseStyle::Furnished {
+        Some(catalog.ok_or_else(|| SceneError::Generation {
+            seed,
+            message: "a furnished house needs a furniture catalog".into(),
+        })?)
+    } else {
+        None
+    };
+    // Furnished houses look like painted ones but for their furniture.
+    let look = if style == HouseStyle::Furnished {
+        HouseStyle::Painted
+    } else {
+        style
+    };
+    let mut spec = paint::spec(look);
     let label = match (size, style) {
         (HouseSize::Standard, HouseStyle::Textured) => "rpf-house".to_string(),
         (HouseSize::Large, HouseStyle::Textured) => "rpf-house large".to_string(),
@@ -213,6 +258,8 @@ pub fn generate_house_with(
             seed,
             size,
             style,
+            look,
+            catalog,
         };
         let files = assemble(&house, &spec, &layout, &mut rng);
         match check_house(&files) {
@@ -315,6 +362,10 @@ struct House<'a> {
     seed: u64,
     size: HouseSize,
     style: HouseStyle,
+    /// The style whose surfaces, palettes and light it takes.
+    look: HouseStyle,
+    /// Where its real furniture comes from (`furnished` houses).
+    catalog: Option<&'a Catalog>,
 }
 
 /// The files of a house: its shell (floors, walls, ceilings, door frames,
@@ -328,10 +379,10 @@ fn assemble(
 ) -> SceneFiles {
     let mut b = ObjBuilder::default();
     let mut tex = Textures::default();
-    let flat = house.style != HouseStyle::Textured;
+    let flat = house.look != HouseStyle::Textured;
     let (pal, surfaces) = if flat {
-        let pal = paint::palette(&mut b, house.style, rng);
-        (pal, paint::room_surfaces(&mut b, layout, house.style, rng))
+        let pal = paint::palette(&mut b, house.look, rng);
+        (pal, paint::room_surfaces(&mut b, layout, house.look, rng))
     } else {
         let pal = palette(&mut b, &mut tex, rng);
         (pal, shell::room_surfaces(&mut b, &mut tex, layout, rng))
@@ -341,7 +392,14 @@ fn assemble(
     if let Some(trim) = surfaces.trim {
         paint::skirting(&mut b, layout, trim);
     }
-    let (items, removable) = furnish(&mut b, &pal, layout, spec.extra_furniture, rng);
+    let (items, removable) = furnish(
+        &mut b,
+        &pal,
+        layout,
+        spec.extra_furniture,
+        house.catalog,
+        rng,
+    );
     decor::pictures_and_windows(&mut b, &mut tex, &pal, layout, &items, flat, rng);
     let mut meta = sidecar(house, layout, removable);
     if flat {
@@ -352,17 +410,21 @@ fn assemble(
 
 /// Place and build the furniture, one object per item (`<kind>_<nn>`),
 /// from a stream of its own; returns the items and the names of the
-/// removable ones.
+/// removable ones. With a catalog, an item of a kind it holds is one of
+/// its real models ([`REAL_SHARE`] of them, drawn from a stream of their
+/// own).
 fn furnish(
     b: &mut ObjBuilder,
     pal: &Palette,
     layout: &Layout,
     extra: usize,
+    catalog: Option<&Catalog>,
     rng: &mut Stream,
 ) -> (Vec<Item>, Vec<String>) {
     let mut placer = Placer::new(layout, extra);
     let mut frng = rng.child("furniture", &[]);
     placer.furnish(&mut frng);
+    let mut real_rng = rng.child("real furniture", &[]);
     let mut counts: BTreeMap<&str, usize> = BTreeMap::new();
     let mut removable = Vec::new();
     for it in &placer.items {
@@ -370,13 +432,22 @@ fn furnish(
         let name = format!("{}_{:02}", it.kind.name(), *n);
         *n += 1;
         b.object(&name);
-        furniture::build_item(b, pal, &mut frng, it);
+        match catalog {
+            Some(c) if c.has(it.kind) && real_rng.bernoulli(REAL_SHARE) => {
+                c.build_item(b, &mut real_rng, it);
+            }
+            _ => furniture::build_item(b, pal, &mut frng, it),
+        }
         if it.kind.removable() {
             removable.push(name);
         }
     }
     (placer.items, removable)
 }
+
+/// Share of a furnished house's items, of the kinds its catalog holds,
+/// that are real models (the rest are the procedural builders').
+pub const REAL_SHARE: f64 = 0.8;
 
 /// The sidecar of a generated house.
 fn sidecar(house: &House, layout: &Layout, mut removable: Vec<String>) -> SceneMeta {
@@ -389,10 +460,11 @@ fn sidecar(house: &House, layout: &Layout, mut removable: Vec<String>) -> SceneM
         units: Units::Metres,
         up: UpAxis::Z,
         obj: "scene.obj".into(),
-        double_sided: false,
         skip_degenerate: false,
         removable,
         variants_of: None,
+        // Real models do not all wind their faces one way.
+        double_sided: house.catalog.is_some(),
         spawn: Some(SpawnRegion {
             min: [h, h],
             max: [f64::from(layout.width) - h, f64::from(layout.depth) - h],
@@ -405,6 +477,7 @@ fn sidecar(house: &House, layout: &Layout, mut removable: Vec<String>) -> SceneM
             seed: house.seed,
             size: house.size,
             style: house.style,
+            furniture: house.catalog.map(Catalog::hash),
         }),
     }
 }

@@ -36,7 +36,8 @@ pub(super) fn spec(style: HouseStyle) -> StyleSpec {
             area: (11.0, 22.0),
             extra_furniture: 0,
         },
-        HouseStyle::Painted => StyleSpec {
+        // Furnished houses are painted ones but for their furniture.
+        HouseStyle::Painted | HouseStyle::Furnished => StyleSpec {
             layout: LayoutStyle {
                 min_side: 2.2,
                 cut: (0.3, 0.7),
