@@ -32,9 +32,9 @@ use super::furniture::{Item, Kind};
 use crate::error::SceneError;
 use crate::format::{self, SceneFiles, SceneMeta, Split, Units, UpAxis};
 
-/// Models with more triangles are left out (house files stay small and
-/// rendering fast).
-pub const MAX_TRIANGLES: usize = 6000;
+/// Models with more triangles (after [`SNAP_M`]) are left out (house files
+/// stay small and rendering fast).
+pub const MAX_TRIANGLES: usize = 3000;
 
 /// Faces of a placed model smaller than this (m^2) are left out.
 pub const MIN_FACE_AREA: f32 = 1e-6;
@@ -490,6 +490,8 @@ fn read_library(
             }
         };
         let (triangles, colours, files_hash) = loaded;
+        let size = [dims[0] / 100.0, dims[1] / 100.0, dims[2] / 100.0];
+        let triangles = simplify(&triangles, size);
         if triangles.len() > MAX_TRIANGLES {
             skip(
                 skipped,
@@ -497,7 +499,6 @@ fn read_library(
             );
             continue;
         }
-        let size = [dims[0] / 100.0, dims[1] / 100.0, dims[2] / 100.0];
         hasher.update(rel_lib.as_bytes());
         hasher.update(&[0]);
         hasher.update(id.as_bytes());
@@ -524,6 +525,51 @@ fn read_library(
         });
     }
     Ok(())
+}
+
+/// Vertices of a placed model are snapped to a grid of this pitch (m) at
+/// its entry's size, and the faces that collapse are dropped: a pixel of a
+/// 64x64 view with a 60 degree field is 1.6 cm wide at 1 m, so the detail
+/// lost is not seen, and the triangles the renderer draws per view fall
+/// several-fold.
+pub const SNAP_M: f32 = 0.03;
+
+/// Snap the vertices of a normalised model (item coordinates, entry size
+/// `size` in metres) to [`SNAP_M`] and drop the faces left without area and
+/// the repeats, keeping the first of each in order.
+fn simplify(tris: &[([[f32; 3]; 3], u16)], size: [f32; 3]) -> Vec<([[f32; 3]; 3], u16)> {
+    let steps = size.map(|s| (s / SNAP_M).max(1.0));
+    let key = |p: [f32; 3]| -> [i32; 3] {
+        [
+            ((p[0] + 0.5) * steps[0]).round() as i32,
+            ((p[1] + 0.5) * steps[1]).round() as i32,
+            (p[2] * steps[2]).round() as i32,
+        ]
+    };
+    let mut seen = std::collections::BTreeSet::new();
+    let mut out = Vec::new();
+    for (v, m) in tris {
+        let k = v.map(key);
+        if k[0] == k[1] || k[1] == k[2] || k[0] == k[2] {
+            continue;
+        }
+        let mut sorted = k;
+        sorted.sort_unstable();
+        if !seen.insert((sorted, *m)) {
+            continue;
+        }
+        let p = k.map(|q| {
+            [
+                q[0] as f32 / steps[0] - 0.5,
+                q[1] as f32 / steps[1] - 0.5,
+                q[2] as f32 / steps[2],
+            ]
+        });
+        if triangle_area(&p) > 0.0 {
+            out.push((p, *m));
+        }
+    }
+    out
 }
 
 type Loaded = (Vec<([[f32; 3]; 3], u16)>, Vec<[f32; 3]>, ContentHash);
