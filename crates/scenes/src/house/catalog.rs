@@ -657,7 +657,7 @@ fn load_model(path: &Path, rotation: Option<[f32; 9]>) -> Result<Loaded, String>
         }
     }
     let ext = [hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]];
-    if ext.iter().any(|e| !(*e > 1e-4)) {
+    if ext.iter().any(|e| e.is_nan() || *e <= 1e-4) {
         return Err(format!("a flat or empty model (extent {ext:?})"));
     }
     for (v, _) in &mut tris {
