@@ -387,10 +387,18 @@ fn every_committed_recipe_passes_the_checks_made_before_anything_runs() {
         cfg.select.suites.iter_mut().for_each(root);
         for variant in [None, Some(rpf_model::Variant::NoVisualMemory)] {
             let checked = rpf_dagger::recipe::check(&cfg, &path, &RecipeOptions { variant });
-            if cfg.start_model.is_some() && variant.is_some() {
-                // A recipe that continues a model has that model's variant.
-                let e = checked.unwrap_err().to_string();
-                assert!(e.contains("cannot continue start_model"), "{e}");
+            if let (Some(model), Some(_)) = (&cfg.start_model, variant) {
+                // A recipe that continues a model has that model's variant:
+                // another is refused, the same one (a twin's recipe) is not.
+                let card = std::fs::read_to_string(model.join("model.json")).unwrap();
+                let twin = card.contains("\"variant\": \"no-visual-memory\"");
+                match checked {
+                    Ok(()) => assert!(twin, "{}", path.display()),
+                    Err(e) => {
+                        let e = e.to_string();
+                        assert!(!twin && e.contains("cannot continue start_model"), "{e}");
+                    }
+                }
                 continue;
             }
             checked.unwrap_or_else(|e| panic!("{}: {e:?}", path.display()));
