@@ -31,6 +31,7 @@ use super::build::{Mtl, ObjBuilder};
 use super::furniture::{Item, Kind};
 use crate::error::SceneError;
 use crate::format::{self, SceneFiles, SceneMeta, Split, Units, UpAxis};
+use crate::mesh::Triangle;
 
 /// Models with more triangles (after [`SNAP_M`]) are left out (house files
 /// stay small and rendering fast).
@@ -275,15 +276,14 @@ impl Catalog {
     }
 }
 
+/// The area of a triangle (the scene format's [`Triangle::area`]).
 fn triangle_area(v: &[[f32; 3]; 3]) -> f32 {
-    let a = [v[1][0] - v[0][0], v[1][1] - v[0][1], v[1][2] - v[0][2]];
-    let b = [v[2][0] - v[0][0], v[2][1] - v[0][1], v[2][2] - v[0][2]];
-    let c = [
-        a[1] * b[2] - a[2] * b[1],
-        a[2] * b[0] - a[0] * b[2],
-        a[0] * b[1] - a[1] * b[0],
-    ];
-    0.5 * (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt()
+    Triangle {
+        v: *v,
+        uv: [[0.0; 2]; 3],
+        material: 0,
+    }
+    .area()
 }
 
 /// Directories holding [`LIBRARY_FILE`], relative to `root`.
