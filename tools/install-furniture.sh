@@ -20,7 +20,9 @@ if [ -f "$OUT/.installed-$VERSION" ]; then
     exit 0
 fi
 mkdir -p "$DIR"
-WORK="$(mktemp -d "$DIR/.install-XXXXXX")"
+WORK="$DIR/.install-$$"
+rm -rf "$WORK"
+mkdir "$WORK"
 trap 'rm -rf "$WORK"' EXIT
 
 echo "furniture: downloading $DEB (120 MB)"

@@ -306,7 +306,8 @@ fn find_libraries(dir: &Path, depth: usize, out: &mut Vec<PathBuf>) {
     }
 }
 
-/// Java properties (ISO-8859-1 with `\uXXXX` escapes): keys to values.
+/// Java properties (ISO-8859-1, with `\u` and four hex digits for other
+/// characters): keys to values.
 pub fn parse_properties(text: &str) -> BTreeMap<String, String> {
     let mut out = BTreeMap::new();
     let mut logical = String::new();
