@@ -23,8 +23,10 @@ pub struct EpisodeMix {
     /// with a single J.
     #[serde(default)]
     pub t: Option<u32>,
-    /// Actuation noise factor n.
-    pub noise: f64,
+    /// Actuation noise factor n: one factor, or a list each episode draws
+    /// its factor from uniformly (`noise = [0.1, 0.2, 0.3, 0.4]`), to train
+    /// on a range of noise.
+    pub noise: Noises,
     /// Clearance buckets of the reference paths, drawn uniformly.
     pub buckets: Vec<ClearanceBucket>,
     /// Probability that an episode is homing rather than following.
@@ -78,6 +80,39 @@ impl std::fmt::Display for Lengths {
             Lengths::Mix(js) => {
                 let js: Vec<String> = js.iter().map(u32::to_string).collect();
                 write!(f, "one of {}", js.join(", "))
+            }
+        }
+    }
+}
+
+/// Actuation noise factors of a dataset's episodes.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum Noises {
+    /// Every episode has this factor (written as a plain number, as in
+    /// every config made before lists, so their hashes are unchanged).
+    One(f64),
+    /// Each episode draws its factor uniformly from these.
+    Mix(Vec<f64>),
+}
+
+impl Noises {
+    /// The factors an episode may have.
+    pub fn values(&self) -> &[f64] {
+        match self {
+            Noises::One(n) => std::slice::from_ref(n),
+            Noises::Mix(ns) => ns,
+        }
+    }
+}
+
+impl std::fmt::Display for Noises {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Noises::One(n) => write!(f, "{n}"),
+            Noises::Mix(ns) => {
+                let ns: Vec<String> = ns.iter().map(f64::to_string).collect();
+                write!(f, "one of {}", ns.join(", "))
             }
         }
     }
@@ -296,8 +331,11 @@ impl DatagenConfig {
                 e.j
             ));
         }
-        if !(0.0..1.0).contains(&e.noise) {
-            return Err(format!("episodes.noise = {} must be in [0, 1)", e.noise));
+        if e.noise.values().is_empty() {
+            return Err("episodes.noise must name at least one factor".into());
+        }
+        if let Some(n) = e.noise.values().iter().find(|n| !(0.0..1.0).contains(*n)) {
+            return Err(format!("episodes.noise = {n} must be in [0, 1)"));
         }
         if e.buckets.is_empty() {
             return Err("episodes.buckets must not be empty".into());

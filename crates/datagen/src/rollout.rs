@@ -11,7 +11,7 @@ use rpf_sim::episode::{ClearanceBucket, Episode, EpisodeConfig, Sampler, Task};
 use rpf_sim::policy::{EpisodeContext, Memory, WorldView, pose_f32, run_policy};
 use rpf_sim::world::World;
 
-use crate::config::{DatagenConfig, Lengths};
+use crate::config::{DatagenConfig, Lengths, Noises};
 use crate::error::DatagenError;
 use crate::policy::{Behaviour, BehaviourActor};
 
@@ -81,6 +81,8 @@ pub struct EpisodePlan {
     pub seed: u64,
     /// Reference length J.
     pub j: u32,
+    /// Actuation noise factor.
+    pub noise: f64,
 }
 
 /// Draw the plan of episode `episode` of shard `shard`.
@@ -108,20 +110,26 @@ pub fn plan_episode(cfg: &DatagenConfig, shard: u32, episode: u32) -> EpisodePla
         Lengths::One(j) => *j,
         Lengths::Mix(js) => js[rng.index(js.len())],
     };
+    // Likewise after J, and only from a list.
+    let noise = match &e.noise {
+        Noises::One(n) => *n,
+        Noises::Mix(ns) => ns[rng.index(ns.len())],
+    };
     EpisodePlan {
         task,
         bucket,
         exec_r,
         seed,
         j,
+        noise,
     }
 }
 
-/// Samplers of one house keyed by (task, bucket, exec r, J); each holds
-/// its own search buffers, so one cache per worker thread.
+/// Samplers of one house keyed by (task, bucket, exec r, J, noise bits);
+/// each holds its own search buffers, so one cache per worker thread.
 #[derive(Debug, Default)]
 pub struct SamplerCache<'a> {
-    samplers: BTreeMap<(u8, u8, u32, u32), Sampler<'a>>,
+    samplers: BTreeMap<(u8, u8, u32, u32, u64), Sampler<'a>>,
 }
 
 /// The record of one episode's memory (reference and path fields) and
@@ -188,6 +196,7 @@ pub fn make_episode<'a>(
         plan.bucket as u8,
         r_key(plan.exec_r),
         plan.j,
+        plan.noise.to_bits(),
     );
     let sampler = match cache.samplers.entry(key) {
         std::collections::btree_map::Entry::Occupied(o) => o.into_mut(),
@@ -199,7 +208,7 @@ pub fn make_episode<'a>(
                 bucket: plan.bucket,
                 demo_r,
                 exec_r: plan.exec_r,
-                noise: cfg.episodes.noise,
+                noise: plan.noise,
             };
             v.insert(
                 Sampler::new(demo.world, exec.world, ec).map_err(|e| scene_err(e.to_string()))?,

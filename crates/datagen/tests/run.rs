@@ -3,7 +3,7 @@
 use std::fs;
 use std::path::{Path, PathBuf};
 
-use rpf_datagen::config::{DatagenConfig, Lengths};
+use rpf_datagen::config::{DatagenConfig, Lengths, Noises};
 use rpf_datagen::policy::Behaviour;
 use rpf_datagen::run::{self, RunOptions};
 use rpf_shards::manifest::{DatasetManifest, ShardStatus, shard_path};
@@ -177,6 +177,62 @@ fn a_list_of_lengths_gives_episodes_of_each_with_their_own_t() {
     assert_eq!(one.episodes.j, Lengths::One(10));
     let text = toml::to_string(&one.episodes).unwrap();
     assert!(text.starts_with("j = 10\n"), "{text}");
+}
+
+#[test]
+fn a_list_of_noise_factors_gives_episodes_of_each_and_one_factor_keeps_its_shards() {
+    let t = tempfile::tempdir().unwrap();
+    let one = tiny(t.path());
+    let o = opts(t.path());
+    // One factor is written as a plain number: the config's content, and so
+    // its shard keys, are those of every config made before lists.
+    assert_eq!(one.episodes.noise, Noises::One(0.2));
+    let text = toml::to_string(&one.episodes).unwrap();
+    assert!(text.contains("\nnoise = 0.2\n"), "{text}");
+    let mut listed = one.clone();
+    listed.episodes.noise = Noises::Mix(vec![0.2]);
+    make(&one, &o);
+    let before = DatasetManifest::read(&o.manifest_path(&one)).unwrap();
+    // A list of one factor draws the same plans (the factor is drawn after
+    // everything else, and only from a list of several).
+    let mut plans = 0;
+    for shard in 0..2 {
+        for e in 0..8 {
+            let (a, b) = (
+                rpf_datagen::rollout::plan_episode(&one, shard, e),
+                rpf_datagen::rollout::plan_episode(&listed, shard, e),
+            );
+            assert_eq!((a.task, a.seed, a.j, a.noise), (b.task, b.seed, b.j, b.noise));
+            plans += 1;
+        }
+    }
+    assert_eq!(plans, 16);
+    let mut mixed = one.clone();
+    mixed.name = "tiny-noises".into();
+    mixed.episodes.noise = Noises::Mix(vec![0.1, 0.4]);
+    make(&mixed, &o);
+    let m = DatasetManifest::read(&o.manifest_path(&mixed)).unwrap();
+    let mut seen = std::collections::BTreeMap::new();
+    for e in &m.shards {
+        for r in shard::read_all(&shard_path(&o.dataset_dir(&mixed), &e.key)).unwrap() {
+            assert!(r.noise == 0.1 || r.noise == 0.4, "noise {}", r.noise);
+            *seen.entry(r.noise.to_bits()).or_insert(0) += 1;
+        }
+    }
+    assert_eq!(seen.len(), 2, "both factors drawn: {seen:?}");
+    // The same episode seeds under another noise: other roll-outs, so
+    // other shards than the single-factor config's.
+    assert_ne!(m.shards[0].key, before.shards[0].key);
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/datagen/tiny.toml"),
+    )
+    .unwrap();
+    for (bad, why) in [("noise = []", "at least one"), ("noise = [0.1, 1.5]", "noise = 1.5")] {
+        let err = DatagenConfig::parse(&text.replace("noise = 0.2", bad), Path::new("n.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("n.toml") && err.contains(why), "{bad}: {err}");
+    }
 }
 
 #[test]
