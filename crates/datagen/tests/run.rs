@@ -202,7 +202,10 @@ fn a_list_of_noise_factors_gives_episodes_of_each_and_one_factor_keeps_its_shard
                 rpf_datagen::rollout::plan_episode(&one, shard, e),
                 rpf_datagen::rollout::plan_episode(&listed, shard, e),
             );
-            assert_eq!((a.task, a.seed, a.j, a.noise), (b.task, b.seed, b.j, b.noise));
+            assert_eq!(
+                (a.task, a.seed, a.j, a.noise),
+                (b.task, b.seed, b.j, b.noise)
+            );
             plans += 1;
         }
     }
@@ -227,7 +230,10 @@ fn a_list_of_noise_factors_gives_episodes_of_each_and_one_factor_keeps_its_shard
         Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/datagen/tiny.toml"),
     )
     .unwrap();
-    for (bad, why) in [("noise = []", "at least one"), ("noise = [0.1, 1.5]", "noise = 1.5")] {
+    for (bad, why) in [
+        ("noise = []", "at least one"),
+        ("noise = [0.1, 1.5]", "noise = 1.5"),
+    ] {
         let err = DatagenConfig::parse(&text.replace("noise = 0.2", bad), Path::new("n.toml"))
             .unwrap_err()
             .to_string();

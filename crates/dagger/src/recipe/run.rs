@@ -37,8 +37,11 @@ pub const RECIPE_FORMAT: u32 = 1;
 /// Throughputs on two cores that the time estimates start from (episodes
 /// per second), corrected by what the run has measured so far.
 mod rate {
-    /// A training step of the whole network.
-    pub const FULL: f64 = 10.0;
+    /// A training step of the whole network (configs/train/recipe.toml,
+    /// augmented: 1.9-2.3 s per step of 8 measured in the homes recipes;
+    /// the 10 used before put a full-network DAgger phase at a third of
+    /// its time).
+    pub const FULL: f64 = 4.0;
     /// A training step with phi frozen on cached features, of a controller
     /// of the default widths (memory 64, MLP 128, GRU 128).
     pub const FROZEN: f64 = 220.0;
