@@ -2,7 +2,7 @@
 
 use std::path::{Path, PathBuf};
 
-use rpf_core::ContentHash;
+use rpf_core::{ContentHash, Stream};
 use rpf_scenes::Split;
 use rpf_scenes::house::{self, HouseSize, HouseStyle};
 use rpf_scenes::render::Camera;
@@ -47,72 +47,59 @@ pub struct EpisodeMix {
     pub stay_radius: Option<f64>,
 }
 
-/// Reference lengths of a dataset's episodes.
+/// One value for every episode, or a list each episode draws its value
+/// from uniformly: the reference lengths ([`Lengths`]) and noise factors
+/// ([`Noises`]) of a dataset.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(untagged)]
-pub enum Lengths {
-    /// Every episode has this J (written as a plain number, as in every
-    /// config made before lists, so their hashes are unchanged).
-    One(u32),
-    /// Each episode draws its J uniformly from these.
-    Mix(Vec<u32>),
+pub enum OneOrMix<T> {
+    /// Every episode has this value (written as a plain number, as in
+    /// every config made before lists, so their hashes are unchanged).
+    One(T),
+    /// Each episode draws its value uniformly from these.
+    Mix(Vec<T>),
 }
 
-impl Lengths {
-    /// The lengths an episode may have.
-    pub fn values(&self) -> &[u32] {
+/// Reference lengths J of a dataset's episodes.
+pub type Lengths = OneOrMix<u32>;
+
+/// Actuation noise factors of a dataset's episodes.
+pub type Noises = OneOrMix<f64>;
+
+impl<T: Copy> OneOrMix<T> {
+    /// The values an episode may have.
+    pub fn values(&self) -> &[T] {
         match self {
-            Lengths::One(j) => std::slice::from_ref(j),
-            Lengths::Mix(js) => js,
+            OneOrMix::One(v) => std::slice::from_ref(v),
+            OneOrMix::Mix(vs) => vs,
         }
     }
 
+    /// An episode's value: the one value without touching `rng` (so the
+    /// plans of a single-value config are those made before lists), else
+    /// one of the list drawn from `rng`.
+    pub fn draw(&self, rng: &mut Stream) -> T {
+        match self {
+            OneOrMix::One(v) => *v,
+            OneOrMix::Mix(vs) => vs[rng.index(vs.len())],
+        }
+    }
+}
+
+impl Lengths {
     /// The longest of them.
     pub fn max(&self) -> u32 {
         self.values().iter().copied().max().unwrap_or(0)
     }
 }
 
-impl std::fmt::Display for Lengths {
+impl<T: std::fmt::Display> std::fmt::Display for OneOrMix<T> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
-            Lengths::One(j) => write!(f, "{j}"),
-            Lengths::Mix(js) => {
-                let js: Vec<String> = js.iter().map(u32::to_string).collect();
-                write!(f, "one of {}", js.join(", "))
-            }
-        }
-    }
-}
-
-/// Actuation noise factors of a dataset's episodes.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(untagged)]
-pub enum Noises {
-    /// Every episode has this factor (written as a plain number, as in
-    /// every config made before lists, so their hashes are unchanged).
-    One(f64),
-    /// Each episode draws its factor uniformly from these.
-    Mix(Vec<f64>),
-}
-
-impl Noises {
-    /// The factors an episode may have.
-    pub fn values(&self) -> &[f64] {
-        match self {
-            Noises::One(n) => std::slice::from_ref(n),
-            Noises::Mix(ns) => ns,
-        }
-    }
-}
-
-impl std::fmt::Display for Noises {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            Noises::One(n) => write!(f, "{n}"),
-            Noises::Mix(ns) => {
-                let ns: Vec<String> = ns.iter().map(f64::to_string).collect();
-                write!(f, "one of {}", ns.join(", "))
+            OneOrMix::One(v) => write!(f, "{v}"),
+            OneOrMix::Mix(vs) => {
+                let vs: Vec<String> = vs.iter().map(T::to_string).collect();
+                write!(f, "one of {}", vs.join(", "))
             }
         }
     }

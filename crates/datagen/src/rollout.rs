@@ -11,7 +11,7 @@ use rpf_sim::episode::{ClearanceBucket, Episode, EpisodeConfig, Sampler, Task};
 use rpf_sim::policy::{EpisodeContext, Memory, WorldView, pose_f32, run_policy};
 use rpf_sim::world::World;
 
-use crate::config::{DatagenConfig, Lengths, Noises};
+use crate::config::DatagenConfig;
 use crate::error::DatagenError;
 use crate::policy::{Behaviour, BehaviourActor};
 
@@ -104,17 +104,11 @@ pub fn plan_episode(cfg: &DatagenConfig, shard: u32, episode: u32) -> EpisodePla
         rpf_sim::episode::DEMO_R
     };
     let seed = rng.next_u64();
-    // Drawn last and only from a list, so that the plans of a single-J
-    // config are those of every dataset made before lists.
-    let j = match &e.j {
-        Lengths::One(j) => *j,
-        Lengths::Mix(js) => js[rng.index(js.len())],
-    };
-    // Likewise after J, and only from a list.
-    let noise = match &e.noise {
-        Noises::One(n) => *n,
-        Noises::Mix(ns) => ns[rng.index(ns.len())],
-    };
+    // Drawn last (J, then the noise) and only from a list, so that the
+    // plans of a single-value config are those of every dataset made
+    // before lists.
+    let j = e.j.draw(&mut rng);
+    let noise = e.noise.draw(&mut rng);
     EpisodePlan {
         task,
         bucket,
