@@ -193,8 +193,8 @@ fn a_list_of_noise_factors_gives_episodes_of_each_and_one_factor_keeps_its_shard
     listed.episodes.noise = Noises::Mix(vec![0.2]);
     make(&one, &o);
     let before = DatasetManifest::read(&o.manifest_path(&one)).unwrap();
-    // A list of one factor draws the same plans (the factor is drawn after
-    // everything else, and only from a list of several).
+    // A list of one factor gives the same plans: the factor is drawn after
+    // everything else, so the draw changes nothing that comes before it.
     let mut plans = 0;
     for shard in 0..2 {
         for e in 0..8 {
