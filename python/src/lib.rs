@@ -82,6 +82,8 @@ fn parse_memory(memory: &str) -> PyResult<MemoryMode> {
 struct Current {
     episode: Episode,
     exec_key: (String, u32),
+    /// The execution world's cost field of the goal, lazy: extended at
+    /// each pose before the expert is asked there.
     field: CostField,
     memory: Memory,
     /// The run so far, apart from its world (stepped on, never replayed).
@@ -142,6 +144,8 @@ struct Env {
     sampler: Option<SamplerParts>,
     /// The geodesic search's buffer, for the metrics at an episode's end.
     geodesic: GeodesicField,
+    /// The last episode's cost field, whose buffers the next search reuses.
+    spare_field: CostField,
 }
 
 impl Env {
@@ -190,8 +194,12 @@ impl Env {
     /// The current state, rendered and labelled, without the GIL: what a
     /// step returns (`fresh`: the episode started at this call).
     fn snapshot(&mut self, fresh: bool) -> Result<Snapshot, String> {
-        let cur = self.current.as_ref().ok_or("call reset() before step()")?;
+        let cur = self.current.as_mut().ok_or("call reset() before step()")?;
         let (world, renderer) = &self.worlds[&cur.exec_key];
+        world
+            .ensure_expert_at(&mut cur.field, &cur.run.state().pose)
+            .map_err(|e| e.to_string())?;
+        let cur = &*cur;
         let expert = world.expert(&cur.field).map_err(|e| e.to_string())?;
         let state = *cur.run.state();
         let good = expert.good_actions(&state.pose);
@@ -307,11 +315,15 @@ impl Env {
                 // from one episode to the next.
                 let mut sampler = match self.sampler.take() {
                     Some(parts) => parts.attach(demo, exec),
-                    None => Sampler::new(demo, exec, config),
+                    None => Sampler::new(demo, exec, config).map(|s| s.with_lazy_exec_field(true)),
                 }
                 .map_err(|e| e.to_string())?;
                 let sampled = sampler.sample(seed);
-                let field = sampled.is_ok().then(|| sampler.exec_field().clone());
+                let field = sampled.is_ok().then(|| {
+                    let mut field = std::mem::take(&mut self.spare_field);
+                    sampler.swap_exec_field(&mut field);
+                    field
+                });
                 self.sampler = Some(sampler.detach());
                 Ok((sampled.map_err(|e| e.to_string())?.0, field))
             }
@@ -347,6 +359,9 @@ impl Env {
         }
         let (world, _) = &self.worlds[exec_key];
         run.step(world, a);
+        world
+            .ensure_expert_at(field, &run.state().pose)
+            .map_err(|e| e.to_string())?;
         let mut expert = ExpertPolicy::resume(
             world.expert(field).map_err(|e| e.to_string())?,
             ties.clone(),
@@ -361,13 +376,19 @@ impl Env {
         let exec_key = self.ensure_world(&episode.scene_id, episode.exec_r)?;
         let goal = (episode.goal.x, episode.goal.y);
         let (exec, _) = &self.worlds[&exec_key];
-        let field = match field {
+        let mut field = match field {
             Some(f) => f,
-            None => exec.cost_field(goal).map_err(runtime)?,
+            None => {
+                let mut f = std::mem::take(&mut self.spare_field);
+                exec.cost_field_lazy_into(goal, &mut f).map_err(runtime)?;
+                f
+            }
         };
         let run = Simulator::for_episode(exec, &episode)
             .map_err(runtime)?
             .detach();
+        exec.ensure_expert_at(&mut field, &run.state().pose)
+            .map_err(runtime)?;
         // The evaluation expert's tie stream, as `rpf eval run`'s expert
         // draws it: one action per pose visited.
         let mut expert =
@@ -376,7 +397,7 @@ impl Env {
         let ties = expert.into_ties();
         let (_, demo_renderer) = &self.worlds[&demo_key];
         let memory = Memory::render(&episode, demo_renderer, &self.camera, &mut self.frame);
-        self.current = Some(Current {
+        let old = self.current.replace(Current {
             episode,
             exec_key,
             field,
@@ -385,6 +406,9 @@ impl Env {
             ties,
             expert_action,
         });
+        if let Some(old) = old {
+            self.spare_field = old.field;
+        }
         Ok(())
     }
 }
@@ -439,6 +463,7 @@ impl Env {
             memory_mode,
             sampler: None,
             geodesic: GeodesicField::default(),
+            spare_field: CostField::new(),
         })
     }
 
@@ -463,6 +488,7 @@ impl Env {
             memory_mode,
             sampler: None,
             geodesic: GeodesicField::default(),
+            spare_field: CostField::new(),
         })
     }
 

@@ -415,6 +415,7 @@ pub struct SamplerParts {
     scene_hash: ContentHash,
     demo_field: CostField,
     exec_field: CostField,
+    lazy_exec: bool,
 }
 
 impl SamplerParts {
@@ -442,6 +443,7 @@ impl SamplerParts {
             config: c,
             demo_field: self.demo_field,
             exec_field: self.exec_field,
+            lazy_exec: self.lazy_exec,
         })
     }
 }
@@ -461,6 +463,7 @@ pub struct Sampler<'a> {
     config: EpisodeConfig,
     demo_field: CostField,
     exec_field: CostField,
+    lazy_exec: bool,
 }
 
 impl<'a> Sampler<'a> {
@@ -503,7 +506,21 @@ impl<'a> Sampler<'a> {
             config,
             demo_field: CostField::new(),
             exec_field: CostField::new(),
+            lazy_exec: false,
         })
+    }
+
+    /// Keep the execution world's cost field lazy
+    /// ([`World::cost_field_lazy_into`]): the sampler searches it only as
+    /// far as the start's reachability needs, and whoever labels the
+    /// episode extends it at each pose with [`World::ensure_expert_at`]
+    /// before asking the expert there. Same episodes, same labels, less
+    /// search when the robot stays near the path (an environment stepping
+    /// one episode at a time); off by default, where every pose's label is
+    /// read from a complete field.
+    pub fn with_lazy_exec_field(mut self, lazy: bool) -> Self {
+        self.lazy_exec = lazy;
+        self
     }
 
     /// The configuration.
@@ -522,12 +539,20 @@ impl<'a> Sampler<'a> {
             scene_hash: self.demo.scene_hash,
             demo_field: self.demo_field,
             exec_field: self.exec_field,
+            lazy_exec: self.lazy_exec,
         }
     }
 
     /// The execution world's cost field of the last sampled episode's goal.
     pub fn exec_field(&self) -> &CostField {
         &self.exec_field
+    }
+
+    /// Exchange the execution world's cost field for `field`: the last
+    /// sampled episode's field goes to the caller without a copy, and the
+    /// sampler searches its next one into the buffers it was given.
+    pub fn swap_exec_field(&mut self, field: &mut CostField) {
+        std::mem::swap(&mut self.exec_field, field);
     }
 
     /// The demonstration world's cost field of the last goal drawn.
@@ -601,10 +626,15 @@ impl<'a> Sampler<'a> {
                     ),
                 };
                 stats.exec_searches += 1;
-                if let Err(e) = self
-                    .exec
-                    .cost_field_into((goal.x, goal.y), &mut self.exec_field)
-                {
+                let searched = if self.lazy_exec {
+                    self.exec
+                        .cost_field_lazy_into((goal.x, goal.y), &mut self.exec_field)
+                        .and_then(|()| self.exec.ensure_expert_at(&mut self.exec_field, &start))
+                } else {
+                    self.exec
+                        .cost_field_into((goal.x, goal.y), &mut self.exec_field)
+                };
+                if let Err(e) = searched {
                     reason = e.to_string();
                     continue;
                 }

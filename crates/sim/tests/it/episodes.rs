@@ -276,6 +276,49 @@ fn a_detached_sampler_samples_on_as_a_new_one() {
 }
 
 #[test]
+fn a_lazy_execution_field_gives_the_same_episodes_and_labels_along_a_run() {
+    let world = house_world(0.5);
+    let changed = house_world(0.3);
+    for (task, exec) in [
+        (Task::Follow, world),
+        (Task::Home, world),
+        (Task::Follow, changed),
+    ] {
+        let mut cfg = EpisodeConfig::base(task);
+        cfg.exec_r = exec.r;
+        let mut full = Sampler::new(world, exec, cfg).unwrap();
+        let mut lazy = Sampler::new(world, exec, cfg)
+            .unwrap()
+            .with_lazy_exec_field(true)
+            .detach()
+            .attach(world, exec)
+            .unwrap();
+        let mut field = rpf_sim::CostField::new();
+        for seed in 0..4 {
+            let (want, _) = full.sample(seed).unwrap();
+            let (got, _) = lazy.sample(seed).unwrap();
+            assert_eq!(got, want, "{task:?} seed {seed}");
+            lazy.swap_exec_field(&mut field);
+            assert!(!field.is_complete(), "the lazy search stopped early");
+            assert!(full.exec_field().is_complete());
+            // Along a noisy expert run with random actions, the labels at
+            // every pose are the complete field's.
+            let complete = exec.expert(full.exec_field()).unwrap();
+            let mut run = Simulator::for_episode(exec, &got).unwrap();
+            let mut rng = rpf_core::Stream::derive("lazy run", &[seed]);
+            for _ in 0..got.t {
+                let pose = run.state().pose;
+                exec.ensure_expert_at(&mut field, &pose).unwrap();
+                let here = exec.expert(&field).unwrap().value_and_good(&pose);
+                assert_eq!(here, complete.value_and_good(&pose));
+                let a = Action::from_code(rng.index(4) as u8).unwrap();
+                run.step(a);
+            }
+        }
+    }
+}
+
+#[test]
 fn episodes_refuse_other_worlds() {
     let ep = sample(Task::Follow, ClearanceBucket::Far, 0.5, 0);
     let other = room(6.0, 6.0, &[]);

@@ -353,3 +353,77 @@ fn fields_are_checked_against_their_world() {
     let f = a.cost_field((3.0, 3.0)).unwrap();
     assert!(b.expert(&f).is_err());
 }
+
+#[test]
+fn a_lazy_field_gives_the_complete_fields_labels_and_resumes_to_its_costs() {
+    let world = house_world(0.5);
+    let mut rng = rpf_core::Stream::derive("lazy field", &[]);
+    let g = world.grid.sample_free(&mut rng, 0.3).unwrap();
+    let full = world.cost_field(g).unwrap();
+    assert!(full.is_complete());
+    let ex_full = world.expert(&full).unwrap();
+    let mut lazy = CostField::new();
+    world.cost_field_lazy_into(g, &mut lazy).unwrap();
+    assert_eq!(lazy.max_cost(), 0);
+    assert!(!lazy.is_complete());
+    // Poses ever farther from the goal, so that the field grows as an
+    // episode's would, then anywhere. Each query's labels and value are
+    // the complete field's.
+    let mut last_bound = 0;
+    let mut grew = 0;
+    let mut asked = 0;
+    for i in 0..600 {
+        let (x, y) = if i < 400 {
+            let (d, a) = (0.05 * i as f64, rng.uniform() * std::f64::consts::TAU);
+            (g.0 + d * a.cos(), g.1 + d * a.sin())
+        } else {
+            world.grid.sample_free(&mut rng, 0.2).unwrap()
+        };
+        if !world.is_navigable(x, y) {
+            continue;
+        }
+        asked += 1;
+        let pose = Pose::new(x, y, rng.uniform() * std::f64::consts::TAU);
+        world.ensure_expert_at(&mut lazy, &pose).unwrap();
+        let ex = world.expert(&lazy).unwrap();
+        assert_eq!(
+            ex.value_and_good(&pose),
+            ex_full.value_and_good(&pose),
+            "pose {i}"
+        );
+        grew += usize::from(lazy.max_cost() > last_bound);
+        last_bound = lazy.max_cost();
+    }
+    assert!(
+        asked > 200 && grew > 5,
+        "{asked} poses asked, the field grew {grew} times"
+    );
+    // Every state it holds is the complete field's, the rest lie beyond
+    // its bound.
+    let (a, b) = (field_costs(world, &full), field_costs(world, &lazy));
+    for (a, b) in a.iter().zip(&b) {
+        if *b != UNREACHABLE {
+            assert_eq!(a, b);
+        } else {
+            assert!(*a > lazy.max_cost());
+        }
+    }
+    // Extended to the end (in two pieces), it is the complete field.
+    let part = lazy.max_cost() + 3;
+    world.extend_field(&mut lazy, part).unwrap();
+    world.extend_field(&mut lazy, UNREACHABLE).unwrap();
+    assert!(lazy.is_complete());
+    assert_eq!(field_costs(world, &lazy), field_costs(world, &full));
+    assert_eq!(lazy.reached_states(), full.reached_states());
+    assert_eq!(lazy.max_cost(), full.max_cost());
+    // A bounded field resumes the same way.
+    let mut bounded = CostField::new();
+    world.cost_field_bounded_into(g, 12, &mut bounded).unwrap();
+    assert!(!bounded.is_complete());
+    world.extend_field(&mut bounded, UNREACHABLE).unwrap();
+    assert_eq!(field_costs(world, &bounded), field_costs(world, &full));
+    // A field of another world is refused.
+    let room = room(8.0, 6.0, &[]);
+    let err = room.extend_field(&mut bounded, 40).unwrap_err().to_string();
+    assert!(err.contains("field"), "{err}");
+}
