@@ -1057,6 +1057,16 @@ fn run_phase(
                 });
                 current = model_of(&dir);
                 trained.push(current.clone());
+                if phase.choose == Choose::Best {
+                    // Each round's model on the selection suites as soon as
+                    // it is trained (kept under OUT/val, so the choice at
+                    // the phase's end reads them back): the progress shows
+                    // every round's score, and a stopped run keeps them.
+                    recipe.select(&current, on_event)?;
+                    if recipe.stop_now(stop) {
+                        return Ok(None);
+                    }
+                }
             }
         }
     }
