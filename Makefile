@@ -14,7 +14,7 @@ VAL_HOUSES ?= 2
 TEST_HOUSES ?= 10
 
 .PHONY: all build quick quick-eval reproduce scenes furniture python python-torch torch-example test-python eval eval-baselines eval-rpf report trajectories \
-	paper paper-data paper-train test lint fmt bench
+	paper paper-data paper-train test lint fmt bench bench-python
 
 all: quick
 
@@ -172,3 +172,10 @@ bench: build
 	$(RPF) bench render
 	$(RPF) bench expert
 	$(RPF) bench datagen
+
+# Frames per second through Python beside the bare renderer (and
+# MiniWorld's env step, where the `miniworld` package installs: it needs
+# OpenGL through EGL; without it that row says why it was left out).
+bench-python: python
+	$(PY_VENV)/bin/pip install -q "miniworld>=2.1" || echo "bench-python: miniworld did not install; measured without it"
+	$(PY_VENV)/bin/python python/bench_vector.py --steps 1500

@@ -4,7 +4,10 @@
 - ``rpf.VectorEnv`` (render + simulate + label, GIL released while
   stepping) with 8 and 32 environments on 1 and 2 threads, with the memory
   once per episode (``memory="reset"``) and in every observation;
-- one ``rpf.PathFollowEnv`` stepped from a Python loop.
+- one ``rpf.PathFollowEnv`` stepped from a Python loop;
+- MiniWorld's ``MiniWorld-Hallway-v0`` at the same size, stepped the same
+  way, where the ``miniworld`` package is installed (``make bench-python``
+  tries to install it; OpenGL headless through EGL).
 
     python python/bench_vector.py [SCENE_DIR] [--steps S] [--size PX]
 
@@ -65,6 +68,33 @@ def main():
             env.reset()
     dt = time.perf_counter() - t0
     print(f"PathFollowEnv (one env, Python loop): {n / dt:.0f} frames/s")
+    print(miniworld_rate(a.size, a.steps * 4))
+
+
+def miniworld_rate(size, steps):
+    """MiniWorld's env step with random actions, or why it was not measured."""
+    try:
+        import pyglet
+
+        pyglet.options["headless"] = True
+        import gymnasium as gym
+        import miniworld  # noqa: F401
+    except ImportError as e:
+        return f"MiniWorld: not installed ({e}); `make bench-python` tries to install it"
+    try:
+        env = gym.make("MiniWorld-Hallway-v0", obs_width=size, obs_height=size)
+        env.reset(seed=0)
+    except Exception as e:  # no OpenGL context on this machine
+        return f"MiniWorld: installed but cannot render here ({e})"
+    env.action_space.seed(0)
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        _, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        if terminated or truncated:
+            env.reset()
+    dt = time.perf_counter() - t0
+    env.close()
+    return f"MiniWorld-Hallway-v0 (one env, Python loop, {size}x{size}): {steps / dt:.0f} frames/s"
 
 
 if __name__ == "__main__":
