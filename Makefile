@@ -38,7 +38,7 @@ quick: build
 
 quick-eval: build
 	$(MAKE) eval SUITES="$(BASE_SUITES)" RUNS=$(QUICK) RESULTS=$(QUICK)/results
-	$(MAKE) report trajectories RESULTS=$(QUICK)/results TRAJ_RUN=$(QUICK)
+	$(MAKE) report trajectories RESULTS=$(QUICK)/results TRAJ_RUN=$(QUICK) REPORT_MODELS=quick=$(QUICK)/model
 
 # The reported policy from nothing (configs/recipe/rpf.toml: about 2.5 h on
 # 2 cores) and its twin without visual memory, then every suite with both
@@ -47,7 +47,8 @@ reproduce: build
 	$(RPF) recipe --config configs/recipe/rpf.toml --out runs/rpf
 	$(RPF) recipe --config configs/recipe/rpf.toml --variant no-visual-memory --out runs/rpf-nvm
 	$(MAKE) eval RUNS="runs/rpf runs/rpf-nvm"
-	$(MAKE) report trajectories TRAJ_RUN=runs/rpf
+	$(MAKE) report trajectories TRAJ_RUN=runs/rpf \
+		REPORT_MODELS="$(REPORT_MODELS) reproduced=runs/rpf/model reproduced-nvm=runs/rpf-nvm/model"
 
 scenes: build
 	$(RPF) scenes generate --split train --count $(TRAIN_HOUSES) --out $(SCENES)
@@ -88,8 +89,16 @@ eval-rpf: build
 	done
 
 # Tables and sweep plots from whatever results exist.
+# The trained models the report shows, as LABEL=DIR (each its column,
+# beside the baselines and the expert); empty: every result, checkpoints
+# told apart by their weights' hash.
+REPORT_MODELS ?= wide-long-rpf=results/runs/wide-long-rpf/model \
+	wide-long-nvm=results/runs/wide-long-nvm/model \
+	recipe=results/runs/rpf/model \
+	lengths=results/runs/rpf-lengths/model \
+	homes-furnished=results/runs/homes-furnished/dagger-round-1/model
 report: build
-	$(RPF) eval report --results $(RESULTS) --out $(RESULTS)/report
+	$(RPF) eval report --results $(RESULTS) --out $(RESULTS)/report $(foreach m,$(REPORT_MODELS),--model $(m))
 
 # Figure 4-style pictures: noisy roll-outs of each policy on a few frozen
 # episodes (remade only when the model changes).

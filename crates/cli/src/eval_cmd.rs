@@ -115,6 +115,13 @@ enum EvalCommand {
         /// Output directory.
         #[arg(long, default_value = "results/report")]
         out: PathBuf,
+        /// A trained model to show, as LABEL=DIR (DIR holds model.json; the
+        /// label names its column). Repeatable; when given, only these
+        /// models' results appear beside the baselines and the expert.
+        /// Without it every result appears, checkpoints told apart by their
+        /// weights' hash.
+        #[arg(long = "model", value_name = "LABEL=DIR")]
+        models: Vec<String>,
     },
     /// Draw several noisy roll-outs of policies on one episode over the map.
     Trajectories {
@@ -348,8 +355,16 @@ pub fn run(args: EvalArgs) -> Result<()> {
                 json.display()
             );
         }
-        EvalCommand::Report { results, out } => {
-            let p = report::write_report(&results, &out)
+        EvalCommand::Report {
+            results,
+            out,
+            models,
+        } => {
+            let named = models
+                .iter()
+                .map(|m| named_model(m))
+                .collect::<Result<Vec<_>>>()?;
+            let p = report::write_report_of(&results, &out, &named)
                 .with_context(|| format!("reporting the results under {}", results.display()))?;
             println!("{}", p.display());
         }
@@ -397,6 +412,24 @@ fn trajectories(
     report::write_png(out, &img)?;
     println!("{}", out.display());
     Ok(())
+}
+
+/// `LABEL=DIR` of `rpf eval report --model`: the label and the weights'
+/// hash from DIR's model card.
+fn named_model(arg: &str) -> Result<report::NamedModel> {
+    let (label, dir) = arg
+        .split_once('=')
+        .with_context(|| format!("--model {arg}: expected LABEL=DIR"))?;
+    let ok = |c: char| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.');
+    if label.is_empty() || !label.chars().all(ok) {
+        anyhow::bail!("--model {arg}: the label must be letters, digits, '-', '_' or '.'");
+    }
+    let card = rpf_model::RpfModel::read_card(Path::new(dir))
+        .with_context(|| format!("--model {arg}: reading the model card in {dir}"))?;
+    Ok(report::NamedModel {
+        label: label.to_string(),
+        weights: card.weights_blake3.to_string(),
+    })
 }
 
 #[cfg(test)]

@@ -23,13 +23,52 @@ use canvas::{Anchor, Canvas, Color};
 /// per suite) and, when sweeps exist, `sweeps.svg` and `sweeps.png`.
 /// Returns the path of `report.md`.
 pub fn write_report(results: &Path, out: &Path) -> Result<PathBuf, EvalError> {
-    let all = collect(results)?;
+    write_report_of(results, out, &[])
+}
+
+/// A trained model the report names: its label and its weights' hash (the
+/// model card's `weights_blake3`, which every result of it carries).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct NamedModel {
+    /// Column label (e.g. the run's name).
+    pub label: String,
+    /// The model card's `weights_blake3`, in hex.
+    pub weights: String,
+}
+
+/// [`write_report`] with the trained models named: when `models` is not
+/// empty, the results of checkpoints keep only those models' columns, each
+/// labelled with its name (`RPF @homes-furnished`); results of policies
+/// without weights (the baselines, the expert) are always shown. Fails if a
+/// named model has no result under `results`.
+pub fn write_report_of(
+    results: &Path,
+    out: &Path,
+    models: &[NamedModel],
+) -> Result<PathBuf, EvalError> {
+    let all = collect_named(results, models)?;
     if all.is_empty() {
         return Err(EvalError::Invalid {
             what: "results directory",
             message: "no results (run `rpf eval run` first)".into(),
             path: results.to_path_buf(),
         });
+    }
+    for m in models {
+        let found = all.values().flat_map(|p| p.keys()).any(|n| {
+            n.split_once('@')
+                .is_some_and(|(_, l)| l.split(' ').next() == Some(&m.label))
+        });
+        if !found {
+            return Err(EvalError::Invalid {
+                what: "results directory",
+                message: format!(
+                    "no result of model {} (weights {}): run `rpf eval run` with it first",
+                    m.label, m.weights
+                ),
+                path: results.to_path_buf(),
+            });
+        }
     }
     let mut md = String::from("# Results\n\n");
     if all.contains_key("base-follow") || all.contains_key("base-home") {
@@ -79,6 +118,14 @@ pub fn policy_label(name: &str) -> String {
 /// Results files found under a results directory, by manifest then policy
 /// (a policy with several results on one manifest keeps its key prefix).
 pub fn collect(dir: &Path) -> Result<BTreeMap<String, BTreeMap<String, EvalResults>>, EvalError> {
+    collect_named(dir, &[])
+}
+
+/// [`collect`] with named models: see [`write_report_of`].
+pub fn collect_named(
+    dir: &Path,
+    models: &[NamedModel],
+) -> Result<BTreeMap<String, BTreeMap<String, EvalResults>>, EvalError> {
     let mut out: BTreeMap<String, BTreeMap<String, EvalResults>> = BTreeMap::new();
     let Ok(rd) = std::fs::read_dir(dir) else {
         return Ok(out);
@@ -103,40 +150,51 @@ pub fn collect(dir: &Path) -> Result<BTreeMap<String, BTreeMap<String, EvalResul
     files.sort();
     let mut all = Vec::new();
     for f in files {
-        all.push(read_results(&f)?);
+        let r = read_results(&f)?;
+        let weights = r.policy.key.get("weights_blake3").and_then(|v| v.as_str());
+        let named = weights.and_then(|w| models.iter().find(|m| m.weights == w));
+        match (weights, named) {
+            (Some(_), None) if !models.is_empty() => continue,
+            _ => all.push((r, named)),
+        }
     }
-    for r in all.iter() {
+    for (r, named) in all.iter() {
         let same = all
             .iter()
-            .filter(|o| o.manifest == r.manifest && o.policy.name == r.policy.name)
+            .filter(|(o, _)| o.manifest == r.manifest && o.policy.name == r.policy.name)
             .count();
-        let mut name = r.policy.name.clone();
-        if same > 1 {
+        let key = &r.policy.key;
+        // A stop rule on the same weights is another policy.
+        let threshold = key
+            .get("stop_threshold")
+            .and_then(|v| v.as_f64())
+            .map(|t| format!(" stay>={t:.2}"))
+            .unwrap_or_default();
+        let confidence = key
+            .get("stop_confidence")
+            .and_then(|v| v.as_f64())
+            .map(|c| format!(" sure>={c:.2}"))
+            .unwrap_or_default();
+        let latch = if key.get("stop_latch").is_some() {
+            " latched"
+        } else {
+            ""
+        };
+        let rule = format!("{threshold}{confidence}{latch}");
+        let name = match named {
+            // A named model by its name, in every suite.
+            Some(m) => format!("{}@{}{rule}", r.policy.name, m.label),
             // Checkpoints by their weights (the same in every suite),
             // other policies by the results key.
-            // A stop rule on the same weights is another policy.
-            let key = &r.policy.key;
-            let tag = key
-                .get("weights_blake3")
-                .and_then(|v| v.as_str())
-                .map_or_else(|| r.key.short(8), |h| h.chars().take(8).collect());
-            let threshold = key
-                .get("stop_threshold")
-                .and_then(|v| v.as_f64())
-                .map(|t| format!(" stay>={t:.2}"))
-                .unwrap_or_default();
-            let confidence = key
-                .get("stop_confidence")
-                .and_then(|v| v.as_f64())
-                .map(|c| format!(" sure>={c:.2}"))
-                .unwrap_or_default();
-            let latch = if key.get("stop_latch").is_some() {
-                " latched"
-            } else {
-                ""
-            };
-            name = format!("{name}@{tag}{threshold}{confidence}{latch}");
-        }
+            None if same > 1 => {
+                let tag = key
+                    .get("weights_blake3")
+                    .and_then(|v| v.as_str())
+                    .map_or_else(|| r.key.short(8), |h| h.chars().take(8).collect());
+                format!("{}@{tag}{rule}", r.policy.name)
+            }
+            None => r.policy.name.clone(),
+        };
         out.entry(r.manifest.clone())
             .or_default()
             .insert(name, r.clone());
@@ -558,8 +616,12 @@ pub fn sweep_figure(
 #[cfg(test)]
 mod tests {
     use std::collections::BTreeMap;
+    use std::path::Path;
 
-    use super::{lighter, policy_label, policy_style, sweep_colors};
+    use super::{
+        NamedModel, collect, collect_named, lighter, policy_label, policy_style, sweep_colors,
+        write_report_of,
+    };
 
     #[test]
     fn several_results_of_one_policy_get_shades_with_the_best_in_its_colour() {
@@ -586,6 +648,65 @@ mod tests {
         );
         assert!(red != a && a != b);
         assert_eq!(lighter([0, 100, 255], 1.0), [255, 255, 255]);
+    }
+
+    #[test]
+    fn named_models_are_the_only_checkpoints_and_carry_their_labels() {
+        // The committed results: many RPF checkpoints, the baselines.
+        let results = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../results");
+        let everything = collect(&results).unwrap();
+        let base = &everything["base-follow"];
+        assert!(base.keys().filter(|n| n.starts_with("rpf@")).count() > 3);
+        // The furnished-houses model and the wide model, named.
+        let named = [
+            NamedModel {
+                label: "homes-furnished".into(),
+                weights: "19ff251f5044a49bb8e4d8eb0950e601f845a0f0cd22bc06541854bc4f2d36ab".into(),
+            },
+            NamedModel {
+                label: "wide".into(),
+                weights: "5f486d33f9a77d94baf7da2c978385e349bb0cd4329ce6038a30db6bb019dbdc".into(),
+            },
+        ];
+        let some = collect_named(&results, &named).unwrap();
+        let base = &some["base-follow"];
+        let rpf: Vec<&String> = base.keys().filter(|n| n.starts_with("rpf")).collect();
+        assert_eq!(
+            rpf,
+            ["rpf@homes-furnished", "rpf@wide"],
+            "{:?}",
+            base.keys()
+        );
+        for baseline in ["open-loop", "servoing", "reconstruct", "expert"] {
+            assert!(base.contains_key(baseline), "{baseline}: {:?}", base.keys());
+        }
+        // The same results as without names, under the new name.
+        let w = everything["base-follow"]
+            .iter()
+            .find(|(_, r)| r.policy.key["weights_blake3"] == named[0].weights.as_str())
+            .unwrap()
+            .1;
+        assert_eq!(base["rpf@homes-furnished"].key, w.key);
+        assert_eq!(policy_label("rpf@homes-furnished"), "RPF @homes-furnished");
+        // The report shows those columns only; a model without results is
+        // refused.
+        let out = tempfile::tempdir().unwrap();
+        let md = std::fs::read_to_string(write_report_of(&results, out.path(), &named).unwrap())
+            .unwrap();
+        assert!(md.contains("RPF @homes-furnished") && md.contains("RPF @wide"));
+        assert!(
+            !md.contains("RPF @e70fdb1a"),
+            "an unnamed checkpoint is shown"
+        );
+        let missing = NamedModel {
+            label: "never-run".into(),
+            weights: "00".repeat(32),
+        };
+        let e = write_report_of(&results, out.path(), &[missing]).unwrap_err();
+        assert!(
+            e.to_string().contains("no result of model never-run"),
+            "{e}"
+        );
     }
 
     #[test]
