@@ -371,10 +371,15 @@ fn a_bad_recipe_is_refused_before_anything_is_made() {
 
 #[test]
 fn every_committed_recipe_passes_the_checks_made_before_anything_runs() {
-    let dir = repo().join("configs/recipe");
+    // The recipes and the tried presets kept with the experiments.
+    let mut paths = Vec::new();
+    for dir in ["configs/recipe", "configs/experiments/recipe"] {
+        for entry in std::fs::read_dir(repo().join(dir)).unwrap() {
+            paths.push(entry.unwrap().path());
+        }
+    }
     let mut n = 0;
-    for entry in std::fs::read_dir(&dir).unwrap() {
-        let path = entry.unwrap().path();
+    for path in paths {
         let mut cfg = RecipeConfig::read(&path).unwrap();
         // Paths in committed configs are relative to the repository root.
         let root = |p: &mut PathBuf| *p = repo().join(&*p);
