@@ -25,7 +25,7 @@
 //! walks the 8-9 cells of the move's segment.
 //!
 //! **Search.** The layers are computed on per-heading bitmaps, 64 cells a
-//! word, and only in the words next to the last layer (see
+//! word, in the band of rows next to the last layer (see
 //! [`World::cost_field_into`]). The search is resumable: a bounded or lazy
 //! field ([`World::cost_field_lazy_into`]) grows layer by layer on demand
 //! ([`World::ensure_expert_at`], [`World::extend_field`]) and holds the
@@ -80,12 +80,6 @@ pub struct CostField {
     reached: usize,
     goal_states: usize,
     bound: u16,
-    /// Per heading and padded row, the groups of words (bit g: words
-    /// g * group .. (g + 1) * group of the row, `group` = row words / 64
-    /// rounded up) where `frontier` holds states, and where `next` may
-    /// still hold a layer's states.
-    frontier_groups: Vec<u64>,
-    next_groups: Vec<u64>,
     /// Rows of the last layer (padded), where the next one is looked for.
     lo_row: usize,
     hi_row: usize,
@@ -177,23 +171,6 @@ impl CostField {
     #[inline]
     pub(crate) fn at(&self, padded: usize, k: usize) -> u16 {
         self.cost[k * self.plane + padded]
-    }
-}
-
-/// The indices of the set bits of a word, lowest first.
-struct BitIter(u64);
-
-impl Iterator for BitIter {
-    type Item = usize;
-
-    #[inline]
-    fn next(&mut self) -> Option<usize> {
-        if self.0 == 0 {
-            return None;
-        }
-        let i = self.0.trailing_zeros() as usize;
-        self.0 &= self.0 - 1;
-        Some(i)
     }
 }
 
@@ -343,11 +320,6 @@ impl World {
             b.clear();
             b.resize(HEADINGS * words, 0);
         }
-        let group = rw.div_ceil(64);
-        for g in [&mut field.frontier_groups, &mut field.next_groups] {
-            g.clear();
-            g.resize(HEADINGS * rows, 0);
-        }
         // Goal states.
         let grid = &self.grid;
         let reach = (GOAL_RADIUS / grid.config.cell).ceil() as i64 + 1;
@@ -371,7 +343,6 @@ impl World {
                             field.cost[k * plane + row * stride + col] = 0;
                             visited[k * words + w] |= bit;
                             frontier[k * words + w] |= bit;
-                            field.frontier_groups[k * rows + row] |= 1 << ((w - row * rw) / group);
                         }
                         goal_cells += 1;
                         lo_row = lo_row.min(row);
@@ -402,14 +373,6 @@ impl World {
     /// The search's layers after the last one, up to cost `max_cost`: layer
     /// v + 1 from the visited states and layer v, as [`World::search`]
     /// describes. Resumable: everything it needs is in the field.
-    ///
-    /// Only words next to layer v are computed: a state enters layer v + 1
-    /// by rotation only where layer v holds a rotated state in the same
-    /// word, and by a forward move only when one of its destinations
-    /// entered in layer v (had all of them been visited earlier, it would
-    /// have entered earlier), which lies in the word or a neighbour, a
-    /// destination row away. The groups of words where layer v lies are
-    /// kept per heading and row.
     fn layers(&self, field: &mut CostField, max_cost: u16) {
         if field.complete {
             return;
@@ -419,31 +382,15 @@ impl World {
         let stride = lat.stride();
         let plane = rows * stride;
         let words = rows * rw;
-        let group = rw.div_ceil(64);
         let mut visited = std::mem::take(&mut field.visited);
         let mut frontier = std::mem::take(&mut field.frontier);
         let mut next = std::mem::take(&mut field.next);
-        let mut fgroups = std::mem::take(&mut field.frontier_groups);
-        let mut ngroups = std::mem::take(&mut field.next_groups);
         let (mut lo_row, mut hi_row) = (field.lo_row, field.hi_row);
         let mut v = field.last_layer;
-        // The words of a row in group bits `m`, guard words left out.
-        let group_words = move |m: u64| {
-            BitIter(m).flat_map(move |g| (g * group).max(1)..((g + 1) * group).min(rw - 1))
-        };
         // A state enters layer v + 1 only within `reach` rows of layer v
         // (the longest forward move), so each layer scans that band.
         let reach = pad - 1;
         while v < max_cost {
-            // `next` still holds layer v - 1: clear its words.
-            for k in 0..HEADINGS {
-                for r in 0..rows {
-                    let m = std::mem::take(&mut ngroups[k * rows + r]);
-                    for w in group_words(m) {
-                        next[k * words + r * rw + w] = 0;
-                    }
-                }
-            }
             let r0 = lo_row.saturating_sub(reach).max(pad);
             let r1 = (hi_row + reach + 1).min(rows - pad);
             let mut any = 0u64;
@@ -455,22 +402,8 @@ impl World {
                 let fl = &frontier[kl * words..(kl + 1) * words];
                 let fr = &frontier[kr * words..(kr + 1) * words];
                 let out = &mut next[k * words..(k + 1) * words];
-                let fg = &fgroups;
                 for r in r0..r1 {
-                    let mut dest_groups = 0u64;
-                    for &(_, oy) in dests {
-                        dest_groups |= fg[k * rows + (r as isize + oy as isize) as usize];
-                    }
-                    let candidates = fg[kl * rows + r]
-                        | fg[kr * rows + r]
-                        | dest_groups
-                        | (dest_groups << 1)
-                        | (dest_groups >> 1);
-                    if candidates == 0 {
-                        continue;
-                    }
-                    let mut found = 0u64;
-                    for w in group_words(candidates) {
+                    for w in 1..rw - 1 {
                         let i = r * rw + w;
                         let mut acc = fwd[i] & !vis[i];
                         for &(ox, oy) in dests {
@@ -482,13 +415,15 @@ impl World {
                         }
                         let new = (acc | fl[i] | fr[i]) & !vis[i];
                         out[i] = new;
-                        if new != 0 {
-                            found |= 1 << (w / group);
-                        }
+                        any |= new;
                     }
-                    ngroups[k * rows + r] = found;
-                    any |= found;
                 }
+            }
+            // Rows outside the band of the previous layer may still hold
+            // bits two layers old in `next` (the old frontier): clear them.
+            for k in 0..HEADINGS {
+                next[k * words..k * words + r0 * rw].fill(0);
+                next[k * words + r1 * rw..(k + 1) * words].fill(0);
             }
             if any == 0 {
                 field.complete = true;
@@ -499,17 +434,16 @@ impl World {
             for k in 0..HEADINGS {
                 let base = k * plane;
                 for r in r0..r1 {
-                    let m = ngroups[k * rows + r];
-                    if m == 0 {
-                        continue;
-                    }
-                    lo_row = lo_row.min(r);
-                    hi_row = hi_row.max(r);
-                    for w in group_words(m) {
+                    for w in 1..rw - 1 {
                         let i = k * words + r * rw + w;
                         let mut b = next[i];
+                        if b == 0 {
+                            continue;
+                        }
                         visited[i] |= b;
                         field.reached += b.count_ones() as usize;
+                        lo_row = lo_row.min(r);
+                        hi_row = hi_row.max(r);
                         let cell0 = base + r * stride + (w - 1) * 64;
                         while b != 0 {
                             field.cost[cell0 + b.trailing_zeros() as usize] = v;
@@ -519,7 +453,6 @@ impl World {
                 }
             }
             std::mem::swap(&mut frontier, &mut next);
-            std::mem::swap(&mut fgroups, &mut ngroups);
         }
         field.last_layer = v;
         field.bound = if field.complete {
@@ -530,7 +463,6 @@ impl World {
         field.lo_row = lo_row;
         field.hi_row = hi_row;
         (field.visited, field.frontier, field.next) = (visited, frontier, next);
-        (field.frontier_groups, field.next_groups) = (fgroups, ngroups);
     }
 
     /// The expert of a cost field computed on this world.
