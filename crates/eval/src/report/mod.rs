@@ -373,7 +373,18 @@ pub fn figure(panels: &[Vec<Panel>], legend: &[(String, Color)]) -> (String, ima
     let rows = panels.len();
     let cols = panels.iter().map(Vec::len).max().unwrap_or(0);
     let w = ML + cols as f64 * (PW + GAP_X) + 10.0;
-    let h = MT + rows as f64 * (PH + GAP_Y) + 50.0;
+    // The legend in lines as wide as the figure.
+    let item = |name: &str| 34.0 + name.len() as f64 * 8.0;
+    let mut places = Vec::with_capacity(legend.len());
+    let (mut lx, mut line) = (ML, 0usize);
+    for (name, _) in legend {
+        if lx > ML && lx + item(name) > w {
+            (lx, line) = (ML, line + 1);
+        }
+        places.push((lx, line));
+        lx += item(name);
+    }
+    let h = MT + rows as f64 * (PH + GAP_Y) + 50.0 + 20.0 * line as f64;
     let mut c = Canvas::new(w.ceil() as u32, h.ceil() as u32);
     let black = [0, 0, 0];
     let grey = [200, 200, 200];
@@ -459,12 +470,11 @@ pub fn figure(panels: &[Vec<Panel>], legend: &[(String, Color)]) -> (String, ima
             }
         }
     }
-    let mut lx = ML;
-    let ly = h - 18.0;
-    for (name, color) in legend {
+    let top = h - 18.0 - 20.0 * line as f64;
+    for ((name, color), &(lx, line)) in legend.iter().zip(&places) {
+        let ly = top + 20.0 * line as f64;
         c.rect(lx, ly - 9.0, 18.0, 10.0, *color, true);
         c.text(lx + 24.0, ly, name, 12.0, black, Anchor::Start);
-        lx += 34.0 + name.len() as f64 * 8.0;
     }
     c.finish()
 }
@@ -619,8 +629,8 @@ mod tests {
     use std::path::Path;
 
     use super::{
-        NamedModel, collect, collect_named, lighter, policy_label, policy_style, sweep_colors,
-        write_report_of,
+        NamedModel, Panel, collect, collect_named, figure, lighter, policy_label, policy_style,
+        sweep_colors, write_report_of,
     };
 
     #[test]
@@ -707,6 +717,45 @@ mod tests {
             e.to_string().contains("no result of model never-run"),
             "{e}"
         );
+    }
+
+    #[test]
+    fn a_long_legend_wraps_onto_more_lines_inside_the_figure() {
+        let panel = Panel {
+            title: "t".into(),
+            ylabel: "y".into(),
+            xticks: vec![(0.0, "0".into()), (1.0, "1".into())],
+            base_x: None,
+            y: (0.0, 1.0),
+            series: Vec::new(),
+        };
+        let panels = vec![vec![panel.clone(), panel]];
+        let one = vec![("Open Loop".to_string(), [0, 0, 255])];
+        let many: Vec<(String, [u8; 3])> = (0..12)
+            .map(|i| (format!("RPF @a-long-model-label-{i}"), [255, 0, 0]))
+            .collect();
+        let (_, short) = figure(&panels, &one);
+        let (svg, long) = figure(&panels, &many);
+        assert_eq!(short.width(), long.width());
+        assert!(
+            long.height() >= short.height() + 3 * 20,
+            "{} / {}",
+            long.height(),
+            short.height()
+        );
+        // Every label starts inside the figure.
+        for part in svg.split("<text").skip(1) {
+            let x: f64 = part
+                .split("x=\"")
+                .nth(1)
+                .unwrap()
+                .split('"')
+                .next()
+                .unwrap()
+                .parse()
+                .unwrap();
+            assert!(x < f64::from(long.width()), "{x}");
+        }
     }
 
     #[test]
