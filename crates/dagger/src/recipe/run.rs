@@ -937,6 +937,8 @@ fn run_phase(
     };
     let incoming = state.model.clone();
     let mut trained: Vec<PathBuf> = Vec::new();
+    // Rounds' models scored as they came (see below).
+    let mut scored: Vec<Candidate> = Vec::new();
     let datasets = recipe.base.data.datasets.clone();
     match phase.kind {
         PhaseKind::Cache => {
@@ -1059,10 +1061,10 @@ fn run_phase(
                 trained.push(current.clone());
                 if phase.choose == Choose::Best {
                     // Each round's model on the selection suites as soon as
-                    // it is trained (kept under OUT/val, so the choice at
-                    // the phase's end reads them back): the progress shows
-                    // every round's score, and a stopped run keeps them.
-                    recipe.select(&current, on_event)?;
+                    // it is trained (the results kept under OUT/val): the
+                    // progress shows every round's score, and a stopped
+                    // run keeps them.
+                    scored.push(recipe.select(&current, on_event)?);
                     if recipe.stop_now(stop) {
                         return Ok(None);
                     }
@@ -1092,7 +1094,10 @@ fn run_phase(
         if phase.choose == Choose::Last && k + 1 < last {
             continue;
         }
-        candidates.push(recipe.select(dir, on_event)?);
+        match scored.iter().find(|c| c.model == *dir) {
+            Some(c) => candidates.push(c.clone()),
+            None => candidates.push(recipe.select(dir, on_event)?),
+        }
         if recipe.stop_now(stop) {
             return Ok(None);
         }
