@@ -55,9 +55,8 @@ pub fn write_report_of(
         });
     }
     for m in models {
-        let found = all.values().flat_map(|p| p.keys()).any(|n| {
-            n.split_once('@')
-                .is_some_and(|(_, l)| l.split(' ').next() == Some(&m.label))
+        let found = all.values().flat_map(|p| p.values()).any(|r| {
+            r.policy.key.get("weights_blake3").and_then(|v| v.as_str()) == Some(&m.weights)
         });
         if !found {
             return Err(EvalError::Invalid {
