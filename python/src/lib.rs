@@ -193,13 +193,11 @@ impl Env {
 
     /// The current state, rendered and labelled, without the GIL: what a
     /// step returns (`fresh`: the episode started at this call).
+    /// The lazy field already holds the current pose's labels: `start`
+    /// and `advance` extend it there.
     fn snapshot(&mut self, fresh: bool) -> Result<Snapshot, String> {
-        let cur = self.current.as_mut().ok_or("call reset() before step()")?;
+        let cur = self.current.as_ref().ok_or("call reset() before step()")?;
         let (world, renderer) = &self.worlds[&cur.exec_key];
-        world
-            .ensure_expert_at(&mut cur.field, &cur.run.state().pose)
-            .map_err(|e| e.to_string())?;
-        let cur = &*cur;
         let expert = world.expert(&cur.field).map_err(|e| e.to_string())?;
         let state = *cur.run.state();
         let good = expert.good_actions(&state.pose);
