@@ -160,6 +160,39 @@ fn the_whole_pipeline_runs_verifies_and_replays_identically() {
     let record = String::from_utf8(read(&d.join("runs/tiny-dagger1/run.json"))).unwrap();
     assert!(record.contains("tiny-dagger1"), "{record}");
 
+    // The mean of the two models' weights is a model of its own; an
+    // existing model is never overwritten.
+    let mean_args = [
+        "model",
+        "average",
+        "--model",
+        "runs/tiny/model",
+        "--model",
+        "runs/tiny-dagger1/model",
+        "--out",
+        "runs/tiny-mean",
+    ];
+    let out = rpf(d, &mean_args);
+    assert!(out.contains("averaged model in runs/tiny-mean"), "{out}");
+    let info = rpf(d, &["model", "info", "runs/tiny-mean"]);
+    let card: serde_json::Value = serde_json::from_str(&info).unwrap();
+    let weights = |dir: &str| {
+        let text = String::from_utf8(read(&d.join(dir).join("model.json"))).unwrap();
+        serde_json::from_str::<serde_json::Value>(&text).unwrap()["weights_blake3"].clone()
+    };
+    assert_eq!(card["weights_blake3"], weights("runs/tiny-mean"));
+    assert_ne!(card["weights_blake3"], weights("runs/tiny/model"));
+    let before = read(&d.join("runs/tiny-mean/weights.bpk"));
+    let again = Command::new(env!("CARGO_BIN_EXE_rpf"))
+        .args(mean_args)
+        .current_dir(d)
+        .output()
+        .unwrap();
+    assert!(!again.status.success());
+    let text = String::from_utf8_lossy(&again.stderr);
+    assert!(text.contains("already holds a model"), "{text}");
+    assert_eq!(read(&d.join("runs/tiny-mean/weights.bpk")), before);
+
     // Evaluation: freeze a suite at the model's resolution, replay it twice.
     let out = rpf(
         d,

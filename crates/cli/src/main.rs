@@ -6,6 +6,7 @@ mod dagger_cmd;
 mod datagen_cmd;
 mod episode_cmd;
 mod eval_cmd;
+mod model_cmd;
 mod progress;
 mod recipe_cmd;
 mod scenes_cmd;
@@ -41,6 +42,8 @@ enum Command {
     Recipe(recipe_cmd::RecipeArgs),
     /// Evaluation: frozen manifests, policies, results and reports.
     Eval(eval_cmd::EvalArgs),
+    /// Saved models: inspect, average.
+    Model(model_cmd::ModelArgs),
     /// Benchmarks that print throughput figures.
     Bench(bench_cmd::BenchArgs),
 }
@@ -88,6 +91,7 @@ fn main() -> Result<ExitCode> {
         Command::Dagger(a) => dagger_cmd::run(a),
         Command::Recipe(a) => recipe_cmd::run(a),
         Command::Eval(a) => done(eval_cmd::run(a)),
+        Command::Model(a) => done(model_cmd::run(a)),
         Command::Bench(a) => done(bench_cmd::run(a)),
     }
 }

@@ -11,6 +11,7 @@ use rpf_dagger::recipe::{
 };
 use rpf_eval::freeze::{SceneSuite, freeze_scenes};
 use rpf_eval::manifest::Axis;
+use rpf_model::burn::tensor::Device;
 use rpf_scenes::Camera;
 use rpf_sim::episode::Task;
 
@@ -96,6 +97,7 @@ fn phase(name: &str, kind: PhaseKind, steps: u64, beta: &[f64]) -> PhaseConfig {
         fresh_controller: false,
         model: Vec::new(),
         choose: Choose::Best,
+        average: false,
     }
 }
 
@@ -111,6 +113,9 @@ fn recipe() -> RecipeConfig {
     // The last phase takes its own model, whatever the suite says.
     let mut refresh = phase("refresh", PhaseKind::Refresh, 2, &[]);
     refresh.choose = Choose::Last;
+    // The DAgger phase also weighs the mean of its start and its round.
+    let mut dagger = phase("dagger", PhaseKind::Dagger, 2, &[0.5]);
+    dagger.average = true;
     RecipeConfig {
         train: f.train.clone(),
         data: f.data.clone(),
@@ -126,7 +131,7 @@ fn recipe() -> RecipeConfig {
         },
         phase: vec![
             phase("full", PhaseKind::Train, 3, &[]),
-            phase("dagger", PhaseKind::Dagger, 2, &[0.5]),
+            dagger,
             cache,
             wide,
             phase("rounds", PhaseKind::FrozenDagger, 2, &[0.0]),
@@ -231,7 +236,23 @@ fn every_phase_kind_runs_and_a_run_stopped_in_every_phase_ends_as_an_uninterrupt
     assert_ne!(cache.phi, refresh.phi);
     // Phases that can go back choose between their start and their runs;
     // a fresh controller and the first phase cannot.
-    assert_eq!(report.phases[1].candidates.len(), 2);
+    // The DAgger phase: its start, its round and their mean.
+    let dagger = &report.phases[1];
+    assert_eq!(dagger.candidates.len(), 3);
+    let mean = &dagger.candidates[2];
+    assert_eq!(mean.model, whole.join("2-dagger/average/model"));
+    let load = |p: &Path| rpf_model::RpfModel::load(p, &Device::flex()).unwrap();
+    let (start, round) = (
+        load(&dagger.candidates[0].model),
+        load(&dagger.candidates[1].model),
+    );
+    assert_eq!(
+        dagger.candidates[0].model,
+        report.phases[0].chosen.as_ref().unwrap().model
+    );
+    let expected = rpf_model::RpfModel::average(&[(&start, 1.0), (&round, 1.0)]).unwrap();
+    assert_eq!(mean.weights_blake3, expected.weights_hash().unwrap());
+    assert_ne!(mean.weights_blake3, dagger.candidates[1].weights_blake3);
     assert_eq!(report.phases[3].candidates.len(), 1);
     assert_eq!(report.phases[0].candidates.len(), 1);
     for (p, c) in report.phases.iter().zip(&cfg.phase) {

@@ -29,7 +29,7 @@ use burn::tensor::Tensor;
 use rpf_core::{ContentHash, fsio};
 
 use crate::batch::ImagePacker;
-use crate::store::WeightHasher;
+use crate::store::params_hash;
 use crate::{ModelError, RpfModel};
 
 /// Magic bytes at the start of a feature file.
@@ -217,9 +217,7 @@ impl RpfModel {
     /// blake3 of phi's parameter values (path, shape and f32 data of each,
     /// as in the model's weights hash): the name of a [`FeatureCache`].
     pub fn phi_hash(&self) -> Result<ContentHash, ModelError> {
-        let mut v = WeightHasher::new("rpf phi weights v1");
-        self.phi().visit(&mut v);
-        v.finish()
+        params_hash("rpf phi weights v1", self.phi())
     }
 
     /// This model with phi's weights replaced by `other`'s (which must have

@@ -19,6 +19,7 @@
 //!   with a [`ModelCard`].
 //! - [`bench_training`] measures training throughput.
 
+mod average;
 mod batch;
 mod bench;
 mod config;

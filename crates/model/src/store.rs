@@ -52,33 +52,22 @@ pub struct ModelCard {
     pub config: ModelConfig,
 }
 
-/// Hashes parameters in visiting order: path, shape, f32 LE values.
-pub(crate) struct WeightHasher {
-    hasher: blake3::Hasher,
+/// A float parameter: its path in the module, its shape and its values.
+pub(crate) struct NamedParam {
+    pub(crate) name: String,
+    pub(crate) dims: Vec<usize>,
+    pub(crate) values: Vec<f32>,
+}
+
+/// Collects float parameters in visiting order.
+#[derive(Default)]
+struct Collect {
     path: Vec<String>,
+    params: Vec<NamedParam>,
     error: Option<String>,
 }
 
-impl WeightHasher {
-    /// A hasher keyed by `context`.
-    pub(crate) fn new(context: &str) -> Self {
-        Self {
-            hasher: blake3::Hasher::new_derive_key(context),
-            path: Vec::new(),
-            error: None,
-        }
-    }
-
-    /// The hash of every parameter visited.
-    pub(crate) fn finish(self) -> Result<ContentHash, ModelError> {
-        if let Some(e) = self.error {
-            return Err(ModelError::Data(e));
-        }
-        Ok(ContentHash(*self.hasher.finalize().as_bytes()))
-    }
-}
-
-impl ModuleVisitor for WeightHasher {
+impl ModuleVisitor for Collect {
     fn enter_module(&mut self, name: &str, _container_type: &str) {
         self.path.push(name.to_string());
     }
@@ -90,20 +79,41 @@ impl ModuleVisitor for WeightHasher {
     fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
         let tensor = param.val();
         let name = self.path.join(".");
-        self.hasher.update(&(name.len() as u64).to_le_bytes());
-        self.hasher.update(name.as_bytes());
-        for d in tensor.dims() {
-            self.hasher.update(&(d as u64).to_le_bytes());
-        }
-        match tensor.clone().into_data().try_into_vec::<f32>() {
-            Ok(values) => {
-                for v in values {
-                    self.hasher.update(&v.to_le_bytes());
-                }
+        let dims = tensor.dims().to_vec();
+        match tensor.into_data().try_into_vec::<f32>() {
+            Ok(values) => self.params.push(NamedParam { name, dims, values }),
+            Err(e) => {
+                self.error.get_or_insert(format!("{name}: {e:?}"));
             }
-            Err(e) => self.error = Some(format!("{name}: {e:?}")),
         }
     }
+}
+
+/// Every float parameter of `module`, in visiting order.
+pub(crate) fn float_params<M: Module>(module: &M) -> Result<Vec<NamedParam>, ModelError> {
+    let mut c = Collect::default();
+    module.visit(&mut c);
+    match c.error {
+        Some(e) => Err(ModelError::Data(e)),
+        None => Ok(c.params),
+    }
+}
+
+/// The hash of parameters keyed by `context`: each one's path, shape and
+/// f32 LE values, in order.
+pub(crate) fn params_hash<M: Module>(context: &str, module: &M) -> Result<ContentHash, ModelError> {
+    let mut hasher = blake3::Hasher::new_derive_key(context);
+    for p in float_params(module)? {
+        hasher.update(&(p.name.len() as u64).to_le_bytes());
+        hasher.update(p.name.as_bytes());
+        for d in &p.dims {
+            hasher.update(&(*d as u64).to_le_bytes());
+        }
+        for v in p.values {
+            hasher.update(&v.to_le_bytes());
+        }
+    }
+    Ok(ContentHash(*hasher.finalize().as_bytes()))
 }
 
 fn record_err(path: &Path) -> impl FnOnce(burn::store::RecordError) -> ModelError + '_ {
@@ -121,9 +131,7 @@ impl RpfModel {
 
     /// blake3 of the parameter values (see the module docs of `store`).
     pub fn weights_hash(&self) -> Result<ContentHash, ModelError> {
-        let mut v = WeightHasher::new("rpf model weights v1");
-        self.visit(&mut v);
-        v.finish()
+        params_hash("rpf model weights v1", self)
     }
 
     /// The card that [`RpfModel::save`] would write for the current weights,

@@ -998,3 +998,72 @@ fn a_feature_file_round_trips_and_corrupted_or_foreign_files_are_refused() {
     let e = FeatureCache::read_file(&path, phi, config.feature_dim).unwrap_err();
     assert!(e.to_string().contains("header"), "{e}");
 }
+
+#[test]
+fn averaging_weights_is_the_weighted_mean_and_deterministic() {
+    let batch = ragged_batch();
+    let a = RpfModel::new(&tiny(Variant::Rpf).with_seed(1), &plain()).unwrap();
+    let b = RpfModel::new(&tiny(Variant::Rpf).with_seed(2), &plain()).unwrap();
+    let hash = |m: &RpfModel| m.weights_hash().unwrap();
+    // A model with all the weight is itself, bit for bit; so is the mean of
+    // a model with itself.
+    let only_a = RpfModel::average(&[(&a, 1.0), (&b, 0.0)]).unwrap();
+    assert_eq!(hash(&only_a), hash(&a));
+    assert_eq!(
+        hash(&RpfModel::average(&[(&b, 2.0), (&b, 3.0)]).unwrap()),
+        hash(&b)
+    );
+    // The mean: the same bytes every time and in either order, neither
+    // input, and each parameter halfway.
+    let mean = RpfModel::average(&[(&a, 1.0), (&b, 1.0)]).unwrap();
+    let again = RpfModel::average(&[(&b, 1.0), (&a, 1.0)]).unwrap();
+    assert_eq!(hash(&mean), hash(&again));
+    assert_ne!(hash(&mean), hash(&a));
+    assert_ne!(hash(&mean), hash(&b));
+    let first = |m: &RpfModel| {
+        let mut values = Vec::new();
+        m.visit(&mut FirstFloat(&mut values));
+        values
+    };
+    let (va, vb, vm) = (first(&a), first(&b), first(&mean));
+    assert!(!va.is_empty());
+    for ((x, y), m) in va.iter().zip(&vb).zip(&vm) {
+        assert!(
+            (m - (x + y) / 2.0).abs() <= 1e-6 * (1.0 + m.abs()),
+            "{m} {x} {y}"
+        );
+    }
+    // A quarter of one and three quarters of the other.
+    let mixed = RpfModel::average(&[(&a, 1.0), (&b, 3.0)]).unwrap();
+    for ((x, y), m) in va.iter().zip(&vb).zip(&first(&mixed)) {
+        assert!((m - (0.25 * x + 0.75 * y)).abs() <= 1e-6 * (1.0 + m.abs()));
+    }
+    // It runs, and it saves and loads like any model.
+    let out = mean.forward(&mean.prepare(&batch).unwrap());
+    assert!(host(out.logits).iter().all(|v| v.is_finite()));
+    let dir = tempfile::tempdir().unwrap();
+    let card = mean.save(dir.path()).unwrap();
+    assert_eq!(card.weights_blake3, hash(&mean));
+
+    // Models of other architectures, negative weights and no weight at all
+    // are refused.
+    let other = RpfModel::new(&tiny(Variant::PlainGru), &plain()).unwrap();
+    let err = RpfModel::average(&[(&a, 1.0), (&other, 1.0)]).unwrap_err();
+    assert!(err.to_string().contains("another config"), "{err}");
+    let err = RpfModel::average(&[(&a, 1.0), (&b, -1.0)]).unwrap_err();
+    assert!(err.to_string().contains("weight -1"), "{err}");
+    let err = RpfModel::average(&[(&a, 0.0), (&b, 0.0)]).unwrap_err();
+    assert!(err.to_string().contains("sum to 0"), "{err}");
+    assert!(RpfModel::average(&[]).is_err());
+}
+
+/// The values of the first float parameter visited.
+struct FirstFloat<'a>(&'a mut Vec<f32>);
+
+impl ModuleVisitor for FirstFloat<'_> {
+    fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+        if self.0.is_empty() {
+            self.0.extend(host(param.val()));
+        }
+    }
+}

@@ -107,6 +107,14 @@ pub struct PhaseConfig {
     /// How its model is chosen.
     #[serde(default)]
     pub choose: Choose,
+    /// One more candidate (with `choose = "best"`): the mean of the weights
+    /// of the model the phase started from and of every model it trained
+    /// (each round's), saved as `OUT/<index>-<name>/average/model`. Rounds
+    /// fine-tuned from one another lie in one basin, and their mean is
+    /// often steadier than any of them. Left out of the serialised config
+    /// when off, so recipes written before it keep their hashes.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub average: bool,
 }
 
 fn is_zero(x: &u64) -> bool {
@@ -234,6 +242,12 @@ impl RecipeConfig {
                     p.kind.as_str()
                 )));
             }
+            if p.average && (!p.kind.trains() || p.choose != Choose::Best) {
+                return Err(at(
+                    "average adds a candidate: it needs a phase that trains and choose = \"best\""
+                        .into(),
+                ));
+            }
             if p.fresh_controller && p.kind != PhaseKind::Frozen {
                 return Err(at("fresh_controller is for frozen phases".into()));
             }
@@ -295,6 +309,7 @@ mod tests {
             fresh_controller: false,
             model: Vec::new(),
             choose: Choose::Best,
+            average: false,
         }
     }
 

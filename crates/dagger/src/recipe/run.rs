@@ -1102,6 +1102,23 @@ fn run_phase(
             return Ok(None);
         }
     }
+    if phase.average {
+        // The mean of the phase's start (unless the network started new)
+        // and every model it trained.
+        let mut members: Vec<PathBuf> = Vec::new();
+        if !starts_new && let Some(m) = &incoming {
+            members.push(m.model.clone());
+        }
+        members.extend(trained.iter().cloned());
+        if members.len() >= 2 {
+            let dir = model_of(&recipe.run_dir(index, phase, None).join("average"));
+            average_models(&members, &dir)?;
+            candidates.push(recipe.select(&dir, on_event)?);
+            if recipe.stop_now(stop) {
+                return Ok(None);
+            }
+        }
+    }
     let mut best: Option<&Candidate> = None;
     for c in &candidates {
         if best.is_none_or(|b| c.score > b.score) {
@@ -1122,6 +1139,30 @@ fn run_phase(
         record.cache = Some(c);
     }
     Ok(Some(record))
+}
+
+/// The uniform mean of the weights of the models in `members`, saved in
+/// `dir` (rewritten each time: the members are the phase's own models, so
+/// a resumed run writes the same bytes).
+fn average_models(members: &[PathBuf], dir: &Path) -> Result<(), DaggerError> {
+    let device = Device::flex();
+    let models: Vec<RpfModel> = members
+        .iter()
+        .map(|m| {
+            RpfModel::load(m, &device).map_err(|e| DaggerError::Model {
+                model: m.clone(),
+                source: Box::new(e),
+            })
+        })
+        .collect::<Result<_, _>>()?;
+    let pairs: Vec<(&RpfModel, f64)> = models.iter().map(|m| (m, 1.0)).collect();
+    let model_err = |e: rpf_model::ModelError| DaggerError::Model {
+        model: dir.to_path_buf(),
+        source: Box::new(e),
+    };
+    let mean = RpfModel::average(&pairs).map_err(model_err)?;
+    mean.save(dir).map_err(model_err)?;
+    Ok(())
 }
 
 /// phi's features of every image of `data` under the model in `model`,
