@@ -361,7 +361,7 @@ fn a_failing_controller_stops_the_run_naming_the_episode() {
 }
 
 #[test]
-fn the_pointer_clamp_is_part_of_a_policy_key_only_when_set() {
+fn the_pointer_clamp_and_step_poses_are_part_of_a_policy_key_only_when_set() {
     use rpf_model::burn::tensor::Device;
     use rpf_model::{ModelConfig, RpfModel};
     let base = ModelConfig {
@@ -383,6 +383,15 @@ fn the_pointer_clamp_is_part_of_a_policy_key_only_when_set() {
     assert_eq!(b.key()["clamp_pointer"], serde_json::json!(true));
     assert_eq!(b.shard_key()["clamp_pointer"], serde_json::json!(true));
     assert_ne!(a.key(), b.key());
+    // So are step memory poses.
+    let step = policy(&ModelConfig {
+        memory_poses: rpf_model::MemoryPoses::Step,
+        ..base.clone()
+    });
+    assert_eq!(a.weights_hash(), step.weights_hash());
+    assert!(a.key().get("memory_poses").is_none());
+    assert_eq!(step.key()["memory_poses"], serde_json::json!("step"));
+    assert_eq!(step.shard_key()["memory_poses"], serde_json::json!("step"));
 }
 
 #[test]

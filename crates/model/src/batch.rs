@@ -44,8 +44,8 @@
 use burn::tensor::{Device, Int, Tensor, TensorData};
 use rpf_core::Pose;
 
-use crate::ModelError;
 use crate::features::{FeatureCache, image_key};
+use crate::{MemoryPoses, ModelConfig, ModelError};
 
 /// Number of macro-actions: 0 stay, 1 rotate left, 2 rotate right, 3 forward.
 pub const NUM_ACTIONS: usize = 4;
@@ -620,12 +620,38 @@ fn float_tensor<const D: usize>(values: Vec<f32>, shape: [usize; D], device: &De
 /// The memory rows are returned on the host with -1 for padding, to be
 /// pointed at the feature table's zero row once the number of packed images
 /// is known (see [`resolve_rows`]); `image_rows` is left `None`.
+/// What a model reads of a batch, from its config.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Inputs {
+    /// Reference images (the variant has visual memory).
+    pub visual: bool,
+    /// The previous action and view-unchanged feedback.
+    pub feedback: bool,
+    /// Memory poses relative to the entry before, not the walked start.
+    pub step_poses: bool,
+}
+
+impl Inputs {
+    pub(crate) fn of(c: &ModelConfig) -> Self {
+        Self {
+            visual: c.variant.uses_visual_memory(),
+            feedback: c.previous_action,
+            step_poses: c.memory_poses == MemoryPoses::Step,
+        }
+    }
+}
+
+fn pose_at(p: &[f32]) -> Pose {
+    Pose::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]))
+}
+
 pub(crate) fn memory_tensors(
     m: &MemoryBatch,
-    visual: bool,
+    inputs: Inputs,
     packer: &mut Packer<'_>,
     device: &Device,
 ) -> (MemoryTensors, Option<Vec<i64>>) {
+    let visual = inputs.visual;
     let (b, j) = (m.num_episodes, m.memory_len);
     let il = m.image_len();
 
@@ -666,7 +692,17 @@ pub(crate) fn memory_tensors(
             mask[i] = 1.0;
             actions[i * NUM_ACTIONS + usize::from(m.path_actions[i])] = 1.0;
             let p = &m.path_poses[i * 3..i * 3 + 3];
-            poses[i * 4..i * 4 + 4].copy_from_slice(&pose_features(p[0], p[1], p[2]));
+            let f = if inputs.step_poses {
+                if k == 0 || !m.memory_mask[r * j + k - 1] {
+                    pose_features(0.0, 0.0, 0.0)
+                } else {
+                    let d = pose_at(p).relative_to(&pose_at(&m.path_poses[(i - 1) * 3..i * 3]));
+                    pose_features(d.x as f32, d.y as f32, d.theta as f32)
+                }
+            } else {
+                pose_features(p[0], p[1], p[2])
+            };
+            poses[i * 4..i * 4 + 4].copy_from_slice(&f);
         }
     }
 
@@ -677,12 +713,11 @@ pub(crate) fn memory_tensors(
         for (h, &e) in homing_rows.iter().enumerate() {
             let r = m.reference_index[e];
             let ws = &m.walk_start[e * 3..e * 3 + 3];
-            let walk_start = Pose::new(f64::from(ws[0]), f64::from(ws[1]), f64::from(ws[2]));
+            let walk_start = pose_at(ws);
             // Reference viewpoints p_i in the walked-start frame.
             let sources: Vec<Pose> = (0..j)
                 .map(|i| {
-                    let p = &m.ref_poses[(r * j + i) * 3..(r * j + i) * 3 + 3];
-                    Pose::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]))
+                    pose_at(&m.ref_poses[(r * j + i) * 3..(r * j + i) * 3 + 3])
                         .relative_to(&walk_start)
                 })
                 .collect();
@@ -690,8 +725,7 @@ pub(crate) fn memory_tensors(
                 if !m.memory_mask[r * j + tj] {
                     continue;
                 }
-                let p = &m.path_poses[(e * j + tj) * 3..(e * j + tj) * 3 + 3];
-                let target = Pose::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]));
+                let target = pose_at(&m.path_poses[(e * j + tj) * 3..(e * j + tj) * 3 + 3]);
                 for (si, s) in sources.iter().enumerate() {
                     if !m.memory_mask[r * j + si] {
                         continue;
@@ -746,22 +780,21 @@ pub(crate) fn resolve_rows(rows: Vec<i64>, n: usize, device: &Device) -> Tensor<
 /// Convert a whole batch (memory and observations) to device tensors.
 pub(crate) fn batch_tensors(
     batch: &EpisodeBatch,
-    visual: bool,
-    with_feedback: bool,
+    inputs: Inputs,
     device: &Device,
 ) -> Result<BatchTensors, ModelError> {
-    batch_tensors_with(batch, visual, with_feedback, None, device)
+    batch_tensors_with(batch, inputs, None, device)
 }
 
 /// [`batch_tensors`], with the images' features from `cache` when given.
 pub(crate) fn batch_tensors_with(
     batch: &EpisodeBatch,
-    visual: bool,
-    with_feedback: bool,
+    inputs: Inputs,
     cache: Option<&FeatureCache>,
     device: &Device,
 ) -> Result<BatchTensors, ModelError> {
     batch.validate()?;
+    let (visual, with_feedback) = (inputs.visual, inputs.feedback);
     let m = &batch.memory;
     let (b, t, j) = (m.num_episodes, batch.steps, m.memory_len);
     if b == 0 {
@@ -778,7 +811,7 @@ pub(crate) fn batch_tensors_with(
         },
         None => Packer::Images(Box::new(ImagePacker::new(m.height, m.width, capacity))),
     };
-    let (mut memory, mem_rows) = memory_tensors(m, visual, &mut packer, device);
+    let (mut memory, mem_rows) = memory_tensors(m, inputs, &mut packer, device);
 
     let mut obs_rows = Vec::with_capacity(b * t);
     for i in 0..b * t {

@@ -172,6 +172,32 @@ pub struct ModelConfig {
     /// out of the serialised config when off, like `clamp_pointer`.
     #[serde(default, skip_serializing_if = "is_false")]
     pub localize: bool,
+    /// The frame of the memory entries' poses that psi reads (not in the
+    /// paper): `start` (the default, left out of the serialised config)
+    /// gives each entry's pose relative to the walked start, so these inputs
+    /// grow with the path's length; `step` gives each entry's pose relative
+    /// to the entry before it (the first entry: the identity), so they are
+    /// the same for a path however long, and however it is placed. The
+    /// homing synthesis reads pairwise relative poses either way.
+    #[serde(default, skip_serializing_if = "MemoryPoses::is_start")]
+    pub memory_poses: MemoryPoses,
+}
+
+/// The frame of the memory poses psi reads ([`ModelConfig::memory_poses`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum MemoryPoses {
+    /// Relative to the walked start.
+    #[default]
+    Start,
+    /// Relative to the entry before.
+    Step,
+}
+
+impl MemoryPoses {
+    fn is_start(&self) -> bool {
+        *self == MemoryPoses::Start
+    }
 }
 
 fn is_false(b: &bool) -> bool {
@@ -196,6 +222,7 @@ impl Default for ModelConfig {
             clamp_pointer: false,
             previous_action: false,
             localize: false,
+            memory_poses: MemoryPoses::Start,
         }
     }
 }

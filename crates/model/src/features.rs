@@ -354,8 +354,7 @@ impl RpfModel {
         }
         crate::batch::batch_tensors_with(
             batch,
-            self.variant().uses_visual_memory(),
-            self.config().previous_action,
+            crate::batch::Inputs::of(self.config()),
             Some(cache),
             &self.device(),
         )

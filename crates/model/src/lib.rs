@@ -38,7 +38,7 @@ pub use batch::{
     pose_features,
 };
 pub use bench::{BenchOptions, BenchPreset, BenchReport, PhaseTimes, bench_training};
-pub use config::{ModelConfig, Variant};
+pub use config::{MemoryPoses, ModelConfig, Variant};
 pub use error::ModelError;
 pub use features::{FeatureCache, image_key};
 pub use model::{

@@ -536,8 +536,7 @@ impl RpfModel {
         self.check_resolution(batch.memory.height, batch.memory.width)?;
         crate::batch::batch_tensors(
             batch,
-            self.variant().uses_visual_memory(),
-            self.config.previous_action,
+            crate::batch::Inputs::of(&self.config),
             &self.device(),
         )
     }

@@ -101,13 +101,13 @@ impl<'m> Controller<'m> {
             });
         }
         let device = this.device();
-        let visual = this.variant().uses_visual_memory();
         let mut packer = Packer::Images(Box::new(ImagePacker::new(
             h,
             w,
             memory.num_references * memory.memory_len,
         )));
-        let (mut tensors, rows) = memory_tensors(memory, visual, &mut packer, &device);
+        let inputs = crate::batch::Inputs::of(this.config());
+        let (mut tensors, rows) = memory_tensors(memory, inputs, &mut packer, &device);
         let n = packer.len();
         let Packer::Images(packer) = packer else {
             unreachable!("an image packer")

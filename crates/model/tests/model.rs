@@ -6,7 +6,8 @@ use burn::optim::GradientsParams;
 use burn::tensor::{Device, Tensor, TensorData};
 use rpf_model::synthetic::{SyntheticSpec, synthetic_batch};
 use rpf_model::{
-    EpisodeBatch, ModelConfig, ModelError, PathSpec, RpfModel, Variant, adam, burn, read_weights,
+    EpisodeBatch, MemoryPoses, ModelConfig, ModelError, PathSpec, RpfModel, Variant, adam, burn,
+    read_weights,
 };
 
 /// A small network at 16x16 so that the tests run in seconds.
@@ -25,6 +26,7 @@ fn tiny(variant: Variant) -> ModelConfig {
         clamp_pointer: false,
         previous_action: false,
         localize: false,
+        memory_poses: MemoryPoses::Start,
     }
 }
 
@@ -1066,4 +1068,86 @@ impl ModuleVisitor for FirstFloat<'_> {
             self.0.extend(host(param.val()));
         }
     }
+}
+
+#[test]
+fn step_memory_poses_are_the_same_for_a_path_however_it_is_placed() {
+    let (b, t) = (3, 7);
+    // Following episodes (homing's synthesis reads the path against the
+    // reference's own poses, which a moved path no longer matches).
+    let batch = synthetic_batch(&SyntheticSpec {
+        references: 2,
+        seed: 13,
+        ..SyntheticSpec::new(16, 16, b, 6, t)
+    })
+    .unwrap();
+    let start = RpfModel::new(&tiny(Variant::Rpf), &plain()).unwrap();
+    let step_config = ModelConfig {
+        memory_poses: MemoryPoses::Step,
+        ..tiny(Variant::Rpf)
+    };
+    let step = RpfModel::new(&step_config, &plain()).unwrap();
+    assert_eq!(
+        step.weights_hash().unwrap(),
+        start.weights_hash().unwrap(),
+        "the option adds no weights"
+    );
+    let logits = |m: &RpfModel, b: &EpisodeBatch| host(m.forward(&m.prepare(b).unwrap()).logits);
+    // Every path pose moved by one rigid transform (turned by 0.7 rad,
+    // shifted by (2.5, -1.5) m).
+    let mut moved = batch.clone();
+    let (s, c) = 0.7f32.sin_cos();
+    for p in moved.memory.path_poses.chunks_mut(3) {
+        let (x, y) = (p[0], p[1]);
+        p[0] = c * x - s * y + 2.5;
+        p[1] = s * x + c * y - 1.5;
+        p[2] += 0.7;
+    }
+    assert_close(
+        &logits(&step, &batch),
+        &logits(&step, &moved),
+        1e-4,
+        "step poses of a moved path",
+    );
+    assert_ne!(
+        logits(&start, &batch),
+        logits(&start, &moved),
+        "poses relative to the start see the move"
+    );
+    assert_ne!(
+        logits(&step, &batch),
+        logits(&start, &batch),
+        "the option is used"
+    );
+
+    // Step-wise = batched, homing included.
+    let mixed = synthetic_batch(&SyntheticSpec {
+        references: 2,
+        homing_every: 2,
+        seed: 17,
+        ..SyntheticSpec::new(16, 16, b, 6, t)
+    })
+    .unwrap();
+    let batched = logits(&step, &mixed);
+    let mut ctl = step.controller(&mixed.memory).unwrap();
+    for s in 0..t {
+        let out = ctl.step(&observations_at(&mixed, b, t, s), None).unwrap();
+        for e in 0..b {
+            let k = e * t + s;
+            assert_close(
+                &out.logits[e * 4..e * 4 + 4],
+                &batched[k * 4..k * 4 + 4],
+                1e-4,
+                "step",
+            );
+        }
+    }
+
+    // Older configs keep their bytes; the option round-trips.
+    let off = serde_json::to_value(tiny(Variant::Rpf)).unwrap();
+    assert!(off.get("memory_poses").is_none());
+    let on = serde_json::to_value(&step_config).unwrap();
+    assert_eq!(on["memory_poses"], "step");
+    let back: ModelConfig = serde_json::from_value(on).unwrap();
+    assert_eq!(back, step_config);
 }

@@ -15,7 +15,7 @@ use std::path::Path;
 use rpf_core::{ContentHash, ImageSize};
 use rpf_model::burn::module::Module;
 use rpf_model::burn::tensor::Device;
-use rpf_model::{Controller, MemoryBatch, ModelCard, PathSpec, RpfModel};
+use rpf_model::{Controller, MemoryBatch, MemoryPoses, ModelCard, PathSpec, RpfModel};
 use rpf_sim::action::Action;
 use rpf_sim::policy::{Actor, EpisodeContext, Memory, Observation, Policy, PolicyError};
 
@@ -156,6 +156,9 @@ impl RpfPolicy {
     fn with_options(&self, mut key: serde_json::Value) -> serde_json::Value {
         if self.model.config().clamp_pointer {
             key["clamp_pointer"] = serde_json::Value::Bool(true);
+        }
+        if self.model.config().memory_poses != MemoryPoses::Start {
+            key["memory_poses"] = serde_json::json!(self.model.config().memory_poses);
         }
         if let Some(t) = self.stop.threshold {
             key["stop_threshold"] = serde_json::json!(t);
