@@ -13,7 +13,7 @@ TRAIN_HOUSES ?= 8
 VAL_HOUSES ?= 2
 TEST_HOUSES ?= 10
 
-.PHONY: all build quick quick-eval reproduce scenes furniture python python-torch torch-example test-python eval eval-baselines eval-rpf report trajectories \
+.PHONY: all build quick quick-eval reproduce scenes furniture python python-torch torch-example test-python eval eval-baselines eval-rpf report trajectories trajectories-homes \
 	paper paper-data paper-train test lint fmt bench bench-python
 
 all: quick
@@ -96,7 +96,8 @@ REPORT_MODELS ?= wide-long-rpf=results/runs/wide-long-rpf/model \
 	wide-long-nvm=results/runs/wide-long-nvm/model \
 	recipe=results/runs/rpf/model \
 	lengths=results/runs/rpf-lengths/model \
-	homes-furnished=results/runs/homes-furnished/dagger-round-1/model
+	homes-furnished=results/runs/homes-furnished/dagger-round-1/model \
+	homes-soup=results/runs/homes-soup/model
 report: build
 	$(RPF) eval report --results $(RESULTS) --out $(RESULTS)/report $(foreach m,$(REPORT_MODELS),--model $(m))
 
@@ -110,13 +111,27 @@ TRAJ_RUN ?= results/runs/wide-long-rpf
 $(TRAJ_RUN)/model/model.json:
 	@echo "$(TRAJ_RUN) has no trained model yet: train it first (make quick or make reproduce)"; exit 1
 
-$(RESULTS)/trajectories/%.png: $(TRAJ_RUN)/model/model.json | build
+# The picture $@ of `SUITE-EPISODE` ($*) with the model of run $(1).
+define TRAJ_PICTURE
 	@mkdir -p $(dir $@)
 	@suite=$$(echo $* | sed 's/-[0-9]*$$//'); episode=$$(echo $* | sed 's/.*-//'); \
 	case $$suite in *home*) policies=open-loop,reconstruct,rpf;; *) policies=open-loop,servoing,reconstruct,rpf;; esac; \
-	echo "trajectories: $$suite episode $$episode ($$policies)"; \
+	echo "trajectories: $$suite episode $$episode ($$policies, $(1))"; \
 	$(RPF) eval trajectories --manifest manifests/eval/$$suite.json --episode $$episode \
-	  --policies $$policies --checkpoint $(TRAJ_RUN)/model --rollouts 5 --out $@
+	  --policies $$policies --checkpoint $(1)/model --rollouts 5 --out $@
+endef
+
+$(RESULTS)/trajectories/%.png: $(TRAJ_RUN)/model/model.json | build
+	$(call TRAJ_PICTURE,$(TRAJ_RUN))
+
+# The same pictures in the held-out house style (`open`) with the homes
+# model (trained on textured, painted and furnished houses).
+HOMES_TRAJ_EPISODES ?= open-follow:3 open-follow:17 open-home:3 open-home:17
+HOMES_TRAJ_RUN ?= results/runs/homes-soup
+trajectories-homes: $(foreach e,$(HOMES_TRAJ_EPISODES),$(RESULTS)/trajectories/homes/$(subst :,-,$(e)).png)
+
+$(RESULTS)/trajectories/homes/%.png: $(HOMES_TRAJ_RUN)/model/model.json | build
+	$(call TRAJ_PICTURE,$(HOMES_TRAJ_RUN))
 
 # Full-scale data (see configs/datagen/paper*.toml).
 paper-data: build

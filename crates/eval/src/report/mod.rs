@@ -366,6 +366,27 @@ const MT: f64 = 58.0;
 const GAP_X: f64 = 28.0;
 const GAP_Y: f64 = 46.0;
 
+/// Where each legend entry (a swatch and its name) goes, in lines from
+/// `left` no wider than `width` (an entry wider than a line has a line of
+/// its own): each entry's x and line, and the index of the last line.
+pub(crate) fn legend_layout<'a>(
+    names: impl IntoIterator<Item = &'a str>,
+    left: f64,
+    width: f64,
+) -> (Vec<(f64, usize)>, usize) {
+    let item = |name: &str| 34.0 + name.len() as f64 * 8.0;
+    let mut places = Vec::new();
+    let (mut lx, mut line) = (left, 0usize);
+    for name in names {
+        if lx > left && lx + item(name) > width {
+            (lx, line) = (left, line + 1);
+        }
+        places.push((lx, line));
+        lx += item(name);
+    }
+    (places, line)
+}
+
 /// Draw a grid of panels (rows x columns) with a shared legend; returns
 /// (SVG, PNG raster).
 pub fn figure(panels: &[Vec<Panel>], legend: &[(String, Color)]) -> (String, image::RgbImage) {
@@ -373,16 +394,7 @@ pub fn figure(panels: &[Vec<Panel>], legend: &[(String, Color)]) -> (String, ima
     let cols = panels.iter().map(Vec::len).max().unwrap_or(0);
     let w = ML + cols as f64 * (PW + GAP_X) + 10.0;
     // The legend in lines as wide as the figure.
-    let item = |name: &str| 34.0 + name.len() as f64 * 8.0;
-    let mut places = Vec::with_capacity(legend.len());
-    let (mut lx, mut line) = (ML, 0usize);
-    for (name, _) in legend {
-        if lx > ML && lx + item(name) > w {
-            (lx, line) = (ML, line + 1);
-        }
-        places.push((lx, line));
-        lx += item(name);
-    }
+    let (places, line) = legend_layout(legend.iter().map(|(n, _)| n.as_str()), ML, w);
     let h = MT + rows as f64 * (PH + GAP_Y) + 50.0 + 20.0 * line as f64;
     let mut c = Canvas::new(w.ceil() as u32, h.ceil() as u32);
     let black = [0, 0, 0];
@@ -628,8 +640,8 @@ mod tests {
     use std::path::Path;
 
     use super::{
-        NamedModel, Panel, collect, collect_named, figure, lighter, policy_label, policy_style,
-        sweep_colors, write_report_of,
+        NamedModel, Panel, collect, collect_named, figure, legend_layout, lighter, policy_label,
+        policy_style, sweep_colors, write_report_of,
     };
 
     #[test]
@@ -716,6 +728,32 @@ mod tests {
             e.to_string().contains("no result of model never-run"),
             "{e}"
         );
+    }
+
+    #[test]
+    fn legend_entries_wrap_at_the_width_and_a_wide_one_gets_its_own_line() {
+        // The four policies of a trajectory picture under a 387 px map.
+        let names = [
+            "Open Loop",
+            "Visual Servoing",
+            "3D Recons. + Localize",
+            "RPF",
+        ];
+        let (places, last) = legend_layout(names, 6.0, 387.0);
+        assert_eq!(places.len(), 4);
+        assert!(last >= 1, "{places:?}");
+        for (name, &(x, _)) in names.iter().zip(&places) {
+            assert!(x + 34.0 + name.len() as f64 * 8.0 <= 387.0, "{name} at {x}");
+        }
+        assert_eq!(places[0], (6.0, 0));
+        // Wide enough: one line, as before.
+        let (one, last) = legend_layout(names, 6.0, 2000.0);
+        assert_eq!(last, 0);
+        assert!(one.windows(2).all(|w| w[0].0 < w[1].0));
+        // An entry wider than the line is put on a line of its own.
+        let (p, last) = legend_layout(["a", "a very long name indeed", "b"], 0.0, 60.0);
+        assert_eq!(last, 2);
+        assert_eq!(p.iter().map(|q| q.1).collect::<Vec<_>>(), [0, 1, 2]);
     }
 
     #[test]

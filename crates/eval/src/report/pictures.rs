@@ -17,7 +17,7 @@ use rpf_sim::rollout::{ExpertPolicy, run_episode};
 use rpf_sim::world::World;
 
 use super::canvas::{Anchor, Canvas, Color};
-use super::policy_style;
+use super::{legend_layout, policy_style};
 use crate::error::EvalError;
 use crate::manifest::EvalManifest;
 use crate::run::noisy_rollouts;
@@ -75,7 +75,11 @@ pub fn trajectory_picture(
 ) -> image::RgbImage {
     let map = grid.map_image(px);
     let (w, h) = (map.width(), map.height());
-    let mut c = Canvas::new(w, h + 24);
+    // The legend below the map, in as many lines as its width needs.
+    let names: Vec<String> = runs.iter().map(|(n, _)| policy_style(n).0).collect();
+    let (places, lines) = legend_layout(names.iter().map(String::as_str), 6.0, f64::from(w));
+    let rows = u32::try_from(lines).unwrap_or(u32::MAX / 32);
+    let mut c = Canvas::new(w, h + 24 + 20 * rows);
     c.image(0, 0, &map);
     let to = |p: &Pose| grid.map_pixel(p.x, p.y, px);
     let r: Vec<(f64, f64)> = reference.iter().map(to).collect();
@@ -95,19 +99,11 @@ pub fn trajectory_picture(
     }
     let g = to(goal);
     c.circle(g.0, g.1, 5.0, [230, 170, 0]);
-    let mut lx = 6.0;
-    for (name, _) in runs {
+    for ((name, _), &(lx, line)) in runs.iter().zip(&places) {
         let (disp, color, _) = policy_style(name);
-        c.rect(lx, f64::from(h) + 8.0, 14.0, 9.0, color, true);
-        c.text(
-            lx + 18.0,
-            f64::from(h) + 17.0,
-            &disp,
-            11.0,
-            [0, 0, 0],
-            Anchor::Start,
-        );
-        lx += 30.0 + disp.len() as f64 * 8.0;
+        let y = f64::from(h) + 20.0 * line as f64;
+        c.rect(lx, y + 8.0, 14.0, 9.0, color, true);
+        c.text(lx + 18.0, y + 17.0, &disp, 11.0, [0, 0, 0], Anchor::Start);
     }
     c.finish().1
 }
