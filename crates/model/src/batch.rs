@@ -614,12 +614,6 @@ fn float_tensor<const D: usize>(values: Vec<f32>, shape: [usize; D], device: &De
     Tensor::from_data(TensorData::new(values, shape), device)
 }
 
-/// Build the memory tensors, packing the needed reference images into
-/// `packer` (each distinct valid reference image once).
-///
-/// The memory rows are returned on the host with -1 for padding, to be
-/// pointed at the feature table's zero row once the number of packed images
-/// is known (see [`resolve_rows`]); `image_rows` is left `None`.
 /// What a model reads of a batch, from its config.
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct Inputs {
@@ -645,6 +639,12 @@ fn pose_at(p: &[f32]) -> Pose {
     Pose::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]))
 }
 
+/// Build the memory tensors, packing the needed reference images into
+/// `packer` (each distinct valid reference image once).
+///
+/// The memory rows are returned on the host with -1 for padding, to be
+/// pointed at the feature table's zero row once the number of packed images
+/// is known (see [`resolve_rows`]); `image_rows` is left `None`.
 pub(crate) fn memory_tensors(
     m: &MemoryBatch,
     inputs: Inputs,
