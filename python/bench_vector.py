@@ -9,7 +9,11 @@
   way, where the ``miniworld`` package is installed (``make bench-python``
   tries to install it; OpenGL headless through EGL).
 
-    python python/bench_vector.py [SCENE_DIR] [--steps S] [--size PX]
+    python python/bench_vector.py [SCENE_DIR] [--steps S] [--size PX] [--repeat N]
+
+``--repeat N`` measures only the headline pair, the bare renderer and
+``VectorEnv`` with 8 environments on 2 threads (``memory="reset"``), N
+times alternately: this machine's speed wanders between runs.
 
 (default scene: generated test house test-0000, made under datasets/scenes
 if absent).
@@ -43,9 +47,24 @@ def main():
     p.add_argument("scene", nargs="?", default=None)
     p.add_argument("--steps", type=int, default=300)
     p.add_argument("--size", type=int, default=64)
+    p.add_argument("--repeat", type=int, default=0)
     a = p.parse_args()
     if a.scene is None:
         a.scene = str(rpf._core.generated_house("test-0000", Path("datasets/scenes")))
+    if a.repeat:
+        shares = []
+        for i in range(a.repeat):
+            bare = rpf.render_rate(a.scene, a.size, 3.0)
+            rate = vector_rate(a.scene, 8, 2, "reset", a.steps, a.size)
+            shares.append(rate / bare)
+            print(
+                f"run {i + 1}: bare renderer {bare:.0f} frames/s, VectorEnv 8 envs on 2 threads "
+                f"{rate:.0f} frames/s ({rate / bare:.0%})"
+            )
+        shares.sort()
+        print(f"share of the bare renderer: median {shares[len(shares) // 2]:.0%}, "
+              f"range {shares[0]:.0%} - {shares[-1]:.0%}")
+        return
     bare = rpf.render_rate(a.scene, a.size, 3.0)
     print(f"bare renderer, 1 thread, {a.size}x{a.size}: {bare:.0f} frames/s")
     for memory in ("reset", "observation"):

@@ -250,6 +250,8 @@ class VectorEnv(gym.vector.VectorEnv):
         self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, n)
         self.action_space = gym.vector.utils.batch_space(self.single_action_space, n)
         self._mask = np.ones(n, bool)
+        # Gymnasium's masks of the info keys every call gives, made once.
+        self._masks = {"_" + key: self._mask for key in _STEP_INFO}
 
     @property
     def threads(self) -> int:
@@ -258,8 +260,7 @@ class VectorEnv(gym.vector.VectorEnv):
 
     def _out(self, batch):
         obs, info, rewards, terminated, events = batch
-        for key in _STEP_INFO:
-            info["_" + key] = self._mask
+        info.update(self._masks)
         if "_memory" in info:
             for key in ("memory_images", "memory_actions", "memory_poses"):
                 info["_" + key] = info["_memory"]

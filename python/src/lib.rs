@@ -100,6 +100,10 @@ struct Snapshot {
     good: [bool; 4],
     expert_action: u8,
     metrics: Option<EpisodeMetrics>,
+    /// JSON of the episode when it started at this call, and of the
+    /// metrics when it ended: made where the step ran, not under the GIL.
+    episode_json: Option<String>,
+    metrics_json: Option<String>,
     image: Vec<u8>,
     done: bool,
     /// The episode started at this call (a reset or an auto-reset).
@@ -217,11 +221,23 @@ impl Env {
             None
         };
         renderer.render(&state.pose, &self.camera, &mut self.frame);
+        let json = |e: serde_json::Error| e.to_string();
+        let episode_json = fresh
+            .then(|| serde_json::to_string(&cur.episode))
+            .transpose()
+            .map_err(json)?;
+        let metrics_json = metrics
+            .as_ref()
+            .map(serde_json::to_string)
+            .transpose()
+            .map_err(json)?;
         Ok(Snapshot {
             state,
             good: [0u8, 1, 2, 3].map(|c| Action::from_code(c).is_ok_and(|a| good.contains(a))),
             expert_action: cur.expert_action,
             metrics,
+            episode_json,
+            metrics_json,
             image: self.frame.rgb.clone(),
             done,
             fresh,
@@ -270,14 +286,16 @@ impl Env {
         info.set_item("expert_action", snap.expert_action)?;
         info.set_item("homing", cur.memory.homing)?;
         info.set_item("scene", cur.episode.scene_id.clone())?;
-        if self.memory_mode == MemoryMode::Observation || snap.fresh {
-            info.set_item(
+        match &snap.episode_json {
+            Some(e) => info.set_item("episode_spec", e)?,
+            None if self.memory_mode == MemoryMode::Observation => info.set_item(
                 "episode_spec",
                 serde_json::to_string(&cur.episode).map_err(runtime)?,
-            )?;
+            )?,
+            None => {}
         }
-        if let Some(m) = &snap.metrics {
-            info.set_item("metrics", serde_json::to_string(m).map_err(runtime)?)?;
+        if let Some(m) = &snap.metrics_json {
+            info.set_item("metrics", m)?;
         }
         Ok(info)
     }
@@ -621,20 +639,22 @@ impl VecEnv {
             self.envs[0].camera.width as usize,
         );
         let (n, jmax, il) = (self.envs.len(), self.jmax, h * w * 3);
-        let mut mem_images = vec![0u8; n * jmax * il];
-        let mut mem_actions = vec![0u8; n * jmax];
-        let mut mem_poses = vec![0f32; n * jmax * 3];
+        // Each byte written once: an environment's memory, then zeros to
+        // the padded length (all zeros for the environments not in `which`).
+        let mut mem_images = Vec::with_capacity(n * jmax * il);
+        let mut mem_actions = Vec::with_capacity(n * jmax);
+        let mut mem_poses = Vec::with_capacity(n * jmax * 3);
         for (i, env) in self.envs.iter().enumerate() {
-            if !which[i] {
-                continue;
+            if which[i] {
+                let m = &env.current()?.memory;
+                let j = m.len().min(jmax);
+                mem_images.extend_from_slice(&m.ref_images[..j * il]);
+                mem_actions.extend_from_slice(&m.path_actions[..j]);
+                mem_poses.extend(m.path_poses.iter().take(j).flatten());
             }
-            let m = &env.current()?.memory;
-            let j = m.len().min(jmax);
-            mem_images[i * jmax * il..(i * jmax + j) * il].copy_from_slice(&m.ref_images[..j * il]);
-            mem_actions[i * jmax..i * jmax + j].copy_from_slice(&m.path_actions[..j]);
-            for (k, p) in m.path_poses.iter().take(j).enumerate() {
-                mem_poses[(i * jmax + k) * 3..(i * jmax + k) * 3 + 3].copy_from_slice(p);
-            }
+            mem_images.resize((i + 1) * jmax * il, 0);
+            mem_actions.resize((i + 1) * jmax, 0);
+            mem_poses.resize((i + 1) * jmax * 3, 0.0);
         }
         d.set_item(
             "memory_images",
@@ -691,19 +711,8 @@ impl VecEnv {
             )));
             dones.push(snap.done);
             fresh.push(snap.fresh);
-            if snap.fresh || snap.metrics.is_some() {
-                let episode = snap
-                    .fresh
-                    .then(|| serde_json::to_string(&cur.episode))
-                    .transpose()
-                    .map_err(runtime)?;
-                let metrics = snap
-                    .metrics
-                    .as_ref()
-                    .map(serde_json::to_string)
-                    .transpose()
-                    .map_err(runtime)?;
-                events.push((i, episode, metrics));
+            if snap.episode_json.is_some() || snap.metrics_json.is_some() {
+                events.push((i, snap.episode_json.clone(), snap.metrics_json.clone()));
             }
         }
         let obs = PyDict::new(py);

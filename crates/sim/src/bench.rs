@@ -9,11 +9,14 @@ use rayon::prelude::*;
 use rpf_core::Pose;
 use rpf_scenes::{NavConfig, NavGrid, Split, house};
 
+use crate::action::Action;
 use crate::episode::{ClearanceBucket, EpisodeConfig, Sampler, Task};
 use crate::error::SimError;
 use crate::expert::CostField;
 use crate::geodesic::GeodesicField;
 use crate::lattice::Lattice;
+use crate::metrics::EpisodeMetrics;
+use crate::rollout::{ExpertPolicy, Simulator};
 use crate::world::World;
 
 /// What to measure.
@@ -58,6 +61,12 @@ pub struct ExpertBenchRow {
     pub episodes_per_s_1: f64,
     /// See `episodes_per_s_1`.
     pub episodes_per_s_n: f64,
+    /// Milliseconds of an environment's episode apart from rendering, on
+    /// one core: the episode sampled with a lazy execution field, T random
+    /// actions executed with the episode's noise and labelled at each pose
+    /// (the field extended as far as they need), the metrics' two
+    /// geodesic distances.
+    pub env_episode_ms: f64,
     /// Goals drawn and starts tried per sampled episode.
     pub goals_per_episode: f64,
     /// See `goals_per_episode`.
@@ -68,7 +77,7 @@ pub struct ExpertBenchRow {
 pub fn expert_header(threads: usize) -> String {
     format!(
         "house      cells  states   grid ms  lattice ms  search ms  bounded ms  geodesic ms  2 distances ms  \
-         labels/s (1 core)  episodes/s (1 core)  episodes/s ({threads} threads)  goals/ep  starts/ep"
+         labels/s (1 core)  episodes/s (1 core)  episodes/s ({threads} threads)  env episode ms  goals/ep  starts/ep"
     )
 }
 
@@ -168,6 +177,7 @@ pub fn expert_house(index: u32, o: &ExpertBenchOptions) -> Result<ExpertBenchRow
             Ok(())
         })?;
     let episodes_per_s_n = o.episodes as f64 / t.elapsed().as_secs_f64();
+    let env_episode_ms = env_episodes(&world, config, o.episodes)?;
     Ok(ExpertBenchRow {
         house: scene.meta.id.clone(),
         cells: world.lattice.cell_count(),
@@ -181,16 +191,54 @@ pub fn expert_house(index: u32, o: &ExpertBenchOptions) -> Result<ExpertBenchRow
         labels_per_s,
         episodes_per_s_1,
         episodes_per_s_n,
+        env_episode_ms,
         goals_per_episode: goals_drawn as f64 / o.episodes as f64,
         starts_per_episode: starts_tried as f64 / o.episodes as f64,
     })
+}
+
+/// Mean milliseconds of `n` environment episodes without rendering (see
+/// [`ExpertBenchRow::env_episode_ms`]), as the Python environment runs
+/// them: one sampler and one field and geodesic buffer kept across
+/// episodes.
+fn env_episodes(world: &World, config: EpisodeConfig, n: u64) -> Result<f64, SimError> {
+    let mut sampler = Sampler::new(world, world, config)?.with_lazy_exec_field(true);
+    let mut geodesic = GeodesicField::default();
+    let mut field = CostField::new();
+    let mut actions = rpf_core::Stream::derive("rpf bench env episodes", &[]);
+    let t = Instant::now();
+    for seed in 0..n {
+        let (episode, _) = sampler.sample(seed)?;
+        sampler.swap_exec_field(&mut field);
+        let mut run = Simulator::for_episode(world, &episode)?;
+        world.ensure_expert_at(&mut field, &run.state().pose)?;
+        let mut expert = ExpertPolicy::new(world.expert(&field)?, episode.noise_seed);
+        std::hint::black_box(expert.act(&run.state().pose));
+        let mut ties = expert.into_ties();
+        for _ in 0..episode.t {
+            run.step(Action::from_code(actions.index(4) as u8)?);
+            world.ensure_expert_at(&mut field, &run.state().pose)?;
+            let mut expert = ExpertPolicy::resume(world.expert(&field)?, ties);
+            std::hint::black_box(expert.act(&run.state().pose));
+            ties = expert.into_ties();
+        }
+        let goal = (episode.goal.x, episode.goal.y);
+        std::hint::black_box(EpisodeMetrics::of_rollout_to(
+            world,
+            goal,
+            &episode.start,
+            run.rollout(),
+            &mut geodesic,
+        )?);
+    }
+    Ok(ms(t, n as f64))
 }
 
 impl fmt::Display for ExpertBenchRow {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(
             f,
-            "{:<10} {:>5}  {:>6}  {:>7.2}  {:>10.2}  {:>9.2}  {:>10.2}  {:>11.2}  {:>14.2}  {:>17.0}  {:>19.0}  {:>19.0}  {:>8.2}  {:>9.2}",
+            "{:<10} {:>5}  {:>6}  {:>7.2}  {:>10.2}  {:>9.2}  {:>10.2}  {:>11.2}  {:>14.2}  {:>17.0}  {:>19.0}  {:>19.0}  {:>14.2}  {:>8.2}  {:>9.2}",
             self.house,
             self.cells,
             self.states,
@@ -203,6 +251,7 @@ impl fmt::Display for ExpertBenchRow {
             self.labels_per_s,
             self.episodes_per_s_1,
             self.episodes_per_s_n,
+            self.env_episode_ms,
             self.goals_per_episode,
             self.starts_per_episode
         )

@@ -85,6 +85,10 @@ pub struct CostField {
     hi_row: usize,
     /// The search found no further layer: every reachable state has its cost.
     complete: bool,
+    /// Padded rows [start, end) outside which `cost` holds only
+    /// `UNREACHABLE` and the bitmaps only zeros: what the next search on
+    /// buffers of the same shape resets.
+    dirty: (usize, usize),
 }
 
 impl CostField {
@@ -174,15 +178,30 @@ impl CostField {
     }
 }
 
-/// The bits of a bitmap row shifted so that bit c of the result is bit
-/// c + ox of the row at word `j` (|ox| < 64; guard words supply the
-/// neighbours).
-#[inline]
-fn shifted(bits: &[u64], j: usize, ox: i32) -> u64 {
+/// `out[i] &= ` the bits of `src` at word i + 1 shifted so that bit c of
+/// the result is bit c + ox there (|ox| < 64): `src` is the run of words
+/// `out` reads, with one guard word before and after it that supplies the
+/// neighbours.
+fn and_shifted(out: &mut [u64], src: &[u64], ox: i32) {
+    debug_assert_eq!(src.len(), out.len() + 2);
     match ox {
-        0 => bits[j],
-        o if o > 0 => (bits[j] >> o) | (bits[j + 1] << (64 - o)),
-        o => (bits[j] << -o) | (bits[j - 1] >> (64 + o)),
+        0 => {
+            for (o, &b) in out.iter_mut().zip(&src[1..]) {
+                *o &= b;
+            }
+        }
+        o if o > 0 => {
+            let (a, b) = (o as u32, 64 - o as u32);
+            for (o, (&x, &y)) in out.iter_mut().zip(src[1..].iter().zip(&src[2..])) {
+                *o &= (x >> a) | (y << b);
+            }
+        }
+        o => {
+            let (a, b) = ((-o) as u32, (64 + o) as u32);
+            for (o, (&x, &y)) in out.iter_mut().zip(src[1..].iter().zip(src)) {
+                *o &= (x << a) | (y >> b);
+            }
+        }
     }
 }
 
@@ -303,6 +322,16 @@ impl World {
         let stride = lat.stride();
         let plane = rows * stride;
         let words = rows * rw;
+        // Buffers of this shape need resetting only in the rows the last
+        // search wrote.
+        let same_shape = field.cost.len() == HEADINGS * plane
+            && field.plane == plane
+            && field.stride == stride
+            && field.row_words == rw
+            && field.words == words
+            && [&field.visited, &field.frontier, &field.next]
+                .iter()
+                .all(|b| b.len() == HEADINGS * words);
         field.goal = goal;
         field.bound = max_cost;
         field.plane = plane;
@@ -311,14 +340,25 @@ impl World {
         field.row_words = rw;
         field.words = words;
         field.last_layer = 0;
-        field.cost.clear();
-        field.cost.resize(HEADINGS * plane, UNREACHABLE);
         let mut visited = std::mem::take(&mut field.visited);
         let mut frontier = std::mem::take(&mut field.frontier);
         let mut next = std::mem::take(&mut field.next);
-        for b in [&mut visited, &mut frontier, &mut next] {
-            b.clear();
-            b.resize(HEADINGS * words, 0);
+        if same_shape {
+            let (a, b) = std::mem::take(&mut field.dirty);
+            for k in 0..HEADINGS {
+                field.cost[k * plane + a * stride..k * plane + b * stride].fill(UNREACHABLE);
+                for bits in [&mut visited, &mut frontier, &mut next] {
+                    bits[k * words + a * rw..k * words + b * rw].fill(0);
+                }
+            }
+        } else {
+            field.cost.clear();
+            field.cost.resize(HEADINGS * plane, UNREACHABLE);
+            for b in [&mut visited, &mut frontier, &mut next] {
+                b.clear();
+                b.resize(HEADINGS * words, 0);
+            }
+            field.dirty = (0, 0);
         }
         // Goal states.
         let grid = &self.grid;
@@ -364,6 +404,7 @@ impl World {
         }
         field.lo_row = lo_row;
         field.hi_row = hi_row;
+        field.dirty = (lo_row, hi_row + 1);
         field.complete = false;
         (field.visited, field.frontier, field.next) = (visited, frontier, next);
         self.layers(field, max_cost);
@@ -393,6 +434,8 @@ impl World {
         while v < max_cost {
             let r0 = lo_row.saturating_sub(reach).max(pad);
             let r1 = (hi_row + reach + 1).min(rows - pad);
+            let (d0, d1) = (field.dirty.0.min(r0), field.dirty.1.max(r1));
+            field.dirty = (d0, d1);
             let mut any = 0u64;
             for k in 0..HEADINGS {
                 let (kl, kr) = ((k + HEADINGS - 1) % HEADINGS, (k + 1) % HEADINGS);
@@ -402,28 +445,34 @@ impl World {
                 let fl = &frontier[kl * words..(kl + 1) * words];
                 let fr = &frontier[kr * words..(kr + 1) * words];
                 let out = &mut next[k * words..(k + 1) * words];
-                for r in r0..r1 {
-                    for w in 1..rw - 1 {
-                        let i = r * rw + w;
-                        let mut acc = fwd[i] & !vis[i];
-                        for &(ox, oy) in dests {
-                            if acc == 0 {
-                                break;
-                            }
-                            let j = (r as isize + oy as isize) as usize * rw + w;
-                            acc &= shifted(vis, j, ox);
-                        }
-                        let new = (acc | fl[i] | fr[i]) & !vis[i];
-                        out[i] = new;
-                        any |= new;
-                    }
+                // The band as one run of words (the guard words at either
+                // end of a row hold no state, so they stay zero), a pass
+                // per destination: straight loops the compiler vectorises.
+                let (lo, hi) = (r0 * rw, r1 * rw);
+                let out = &mut out[lo..hi];
+                for ((o, &f), &v) in out.iter_mut().zip(&fwd[lo..hi]).zip(&vis[lo..hi]) {
+                    *o = f & !v;
+                }
+                for &(ox, oy) in dests {
+                    let j = (lo as isize + oy as isize * rw as isize) as usize;
+                    and_shifted(out, &vis[j - 1..j + out.len() + 1], ox);
+                }
+                for (((o, &l), &r), &v) in out
+                    .iter_mut()
+                    .zip(&fl[lo..hi])
+                    .zip(&fr[lo..hi])
+                    .zip(&vis[lo..hi])
+                {
+                    *o = (*o | l | r) & !v;
+                    any |= *o;
                 }
             }
             // Rows outside the band of the previous layer may still hold
-            // bits two layers old in `next` (the old frontier): clear them.
+            // bits two layers old in `next` (the old frontier): clear them
+            // (outside the rows searched so far they are zero).
             for k in 0..HEADINGS {
-                next[k * words..k * words + r0 * rw].fill(0);
-                next[k * words + r1 * rw..(k + 1) * words].fill(0);
+                next[k * words + d0 * rw..k * words + r0 * rw].fill(0);
+                next[k * words + r1 * rw..k * words + d1 * rw].fill(0);
             }
             if any == 0 {
                 field.complete = true;
@@ -431,27 +480,31 @@ impl World {
             }
             v += 1;
             (lo_row, hi_row) = (usize::MAX, 0);
+            let mut reached = 0;
             for k in 0..HEADINGS {
-                let base = k * plane;
+                let cost = &mut field.cost[k * plane..(k + 1) * plane];
+                let fresh = &next[k * words..(k + 1) * words];
+                let seen = &mut visited[k * words..(k + 1) * words];
                 for r in r0..r1 {
                     for w in 1..rw - 1 {
-                        let i = k * words + r * rw + w;
-                        let mut b = next[i];
+                        let i = r * rw + w;
+                        let mut b = fresh[i];
                         if b == 0 {
                             continue;
                         }
-                        visited[i] |= b;
-                        field.reached += b.count_ones() as usize;
+                        seen[i] |= b;
+                        reached += b.count_ones() as usize;
                         lo_row = lo_row.min(r);
                         hi_row = hi_row.max(r);
-                        let cell0 = base + r * stride + (w - 1) * 64;
+                        let cells = &mut cost[r * stride + (w - 1) * 64..];
                         while b != 0 {
-                            field.cost[cell0 + b.trailing_zeros() as usize] = v;
+                            cells[b.trailing_zeros() as usize] = v;
                             b &= b - 1;
                         }
                     }
                 }
             }
+            field.reached += reached;
             std::mem::swap(&mut frontier, &mut next);
         }
         field.last_layer = v;

@@ -105,7 +105,7 @@ pub struct GeodesicField {
     height: usize,
     dist: Vec<f32>,
     /// The search's bucket queue, kept between searches.
-    queue: Vec<Vec<(u32, u32)>>,
+    queue: Vec<Vec<u32>>,
 }
 
 impl GeodesicField {
@@ -292,6 +292,9 @@ impl World {
     /// order within a bucket does not matter, each cell's distance is the
     /// least of its final neighbours' plus the move, as with a heap (the
     /// values are bit for bit those of a binary-heap Dijkstra, tested).
+    /// Entries are cell indices: a cell is queued again only when an
+    /// improvement moves it to another bucket, and an entry is live when
+    /// its bucket is that of the cell's distance.
     fn search_geodesic(
         &self,
         goal: (f64, f64),
@@ -311,15 +314,18 @@ impl World {
             .iter()
             .map(|m| f64::from(m.cost))
             .fold(f64::INFINITY, f64::min);
-        let width = 0.5 * shortest;
+        // Bucket k = floor(d / b), by a multiplication: a move adds at
+        // least 2 b, far more than the rounding of the product, so a cell
+        // still relaxes only cells of later buckets.
+        let per_width = 1.0 / (0.5 * shortest);
         let GeodesicField { dist, queue, .. } = field;
         queue.iter_mut().for_each(Vec::clear);
-        let push = |queue: &mut Vec<Vec<(u32, u32)>>, d: f32, i: usize| {
-            let k = (f64::from(d) / width) as usize;
+        let bucket_of = |d: f32| (f64::from(d) * per_width) as usize;
+        let push = |queue: &mut Vec<Vec<u32>>, k: usize, i: usize| {
             if k >= queue.len() {
                 queue.resize_with(k + 1, Vec::new);
             }
-            queue[k].push((d.to_bits(), i as u32));
+            queue[k].push(i as u32);
         };
         for qy in gy.saturating_sub(1)..=(gy + 1).min(h - 1) {
             for qx in gx.saturating_sub(1)..=(gx + 1).min(w - 1) {
@@ -331,7 +337,7 @@ impl World {
                     let d = (px - goal.0).hypot(py - goal.1) as f32;
                     let i = qy * w + qx;
                     dist[i] = d;
-                    push(queue, d, i);
+                    push(queue, bucket_of(d), i);
                 }
             }
         }
@@ -343,13 +349,16 @@ impl World {
             .iter()
             .map(|m| m.dy as isize * w as isize + m.dx as isize)
             .collect();
+        let costs: Vec<f32> = moves.iter().map(|m| m.cost).collect();
         let mut remaining = stop_after.map_or(0, <[usize]>::len);
         let mut bucket = 0;
         'search: while bucket < queue.len() {
-            while let Some((bits, i)) = queue[bucket].pop() {
-                let d = f32::from_bits(bits);
+            while let Some(i) = queue[bucket].pop() {
                 let i = i as usize;
-                if d > dist[i] {
+                let d = dist[i];
+                // A cell has one entry in each bucket its distance passed
+                // through; only the one of its final bucket is live.
+                if bucket_of(d) != bucket {
                     continue;
                 }
                 if let Some(wanted) = stop_after
@@ -365,10 +374,15 @@ impl World {
                     let k = rest.trailing_zeros() as usize;
                     rest &= rest - 1;
                     let j = i.wrapping_add_signed(offsets[k]);
-                    let nd = d + moves[k].cost;
-                    if nd < dist[j] {
+                    let nd = d + costs[k];
+                    let old = dist[j];
+                    if nd < old {
                         dist[j] = nd;
-                        push(queue, nd, j);
+                        // Still in the bucket it is queued in: no new entry.
+                        let k = bucket_of(nd);
+                        if old == f32::INFINITY || bucket_of(old) != k {
+                            push(queue, k, j);
+                        }
                     }
                 }
             }

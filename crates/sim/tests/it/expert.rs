@@ -347,6 +347,59 @@ fn bounded_search_agrees_below_its_bound() {
 }
 
 #[test]
+fn a_reused_field_searches_as_a_fresh_one() {
+    // One field through bounded, lazy and full searches of other goals,
+    // then a world of another shape and back: each search resets only the
+    // rows the one before wrote, and must give a fresh field's costs.
+    let world = house_world(0.5);
+    let other = room(8.0, 6.0, &[[3.9, 0.0, 4.1, 4.5]]);
+    let mut rng = rpf_core::Stream::derive("reused field", &[]);
+    let mut reused = CostField::new();
+    for round in 0..8u16 {
+        let w = if round == 5 { &other } else { world };
+        let g = w.grid.sample_free(&mut rng, 0.3).unwrap();
+        let mut fresh = CostField::new();
+        match round % 3 {
+            0 => {
+                w.cost_field_bounded_into(g, 5 + 4 * round, &mut reused)
+                    .unwrap();
+                w.cost_field_bounded_into(g, 5 + 4 * round, &mut fresh)
+                    .unwrap();
+            }
+            1 => {
+                w.cost_field_lazy_into(g, &mut reused).unwrap();
+                w.cost_field_lazy_into(g, &mut fresh).unwrap();
+                let p = w.grid.sample_pose(&mut rng, 0.2).unwrap();
+                w.ensure_expert_at(&mut reused, &p).unwrap();
+                w.ensure_expert_at(&mut fresh, &p).unwrap();
+            }
+            _ => {
+                w.cost_field_into(g, &mut reused).unwrap();
+                w.cost_field_into(g, &mut fresh).unwrap();
+                assert_eq!(field_costs(w, &reused), reference_costs(w, &reused));
+            }
+        }
+        assert_eq!(
+            field_costs(w, &reused),
+            field_costs(w, &fresh),
+            "round {round}"
+        );
+        assert_eq!(reused.max_cost(), fresh.max_cost());
+        assert_eq!(reused.reached_states(), fresh.reached_states());
+        assert_eq!(reused.last_layer_states(), fresh.last_layer_states());
+        // Resuming the reused field goes on as the fresh one does.
+        let further = fresh.max_cost() + 3;
+        w.extend_field(&mut reused, further).unwrap();
+        w.extend_field(&mut fresh, further).unwrap();
+        assert_eq!(
+            field_costs(w, &reused),
+            field_costs(w, &fresh),
+            "round {round}"
+        );
+    }
+}
+
+#[test]
 fn fields_are_checked_against_their_world() {
     let a = room(6.0, 6.0, &[]);
     let b = room(5.0, 6.0, &[]);
