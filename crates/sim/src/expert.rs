@@ -450,20 +450,20 @@ impl World {
                 // per destination: straight loops the compiler vectorises.
                 let (lo, hi) = (r0 * rw, r1 * rw);
                 let out = &mut out[lo..hi];
-                for ((o, &f), &v) in out.iter_mut().zip(&fwd[lo..hi]).zip(&vis[lo..hi]) {
-                    *o = f & !v;
+                for ((o, &f), &seen) in out.iter_mut().zip(&fwd[lo..hi]).zip(&vis[lo..hi]) {
+                    *o = f & !seen;
                 }
                 for &(ox, oy) in dests {
                     let j = (lo as isize + oy as isize * rw as isize) as usize;
                     and_shifted(out, &vis[j - 1..j + out.len() + 1], ox);
                 }
-                for (((o, &l), &r), &v) in out
+                for (((o, &l), &r), &seen) in out
                     .iter_mut()
                     .zip(&fl[lo..hi])
                     .zip(&fr[lo..hi])
                     .zip(&vis[lo..hi])
                 {
-                    *o = (*o | l | r) & !v;
+                    *o = (*o | l | r) & !seen;
                     any |= *o;
                 }
             }
