@@ -43,6 +43,19 @@ fn ragged_batch() -> EpisodeBatch {
     .unwrap()
 }
 
+/// A tensor of values uniform in [-half, half) from a seeded stream: the
+/// same inputs on every run (the backend's own random tensors are not
+/// seeded, and a draw that puts an activation at a ReLU's kink makes a
+/// fused and a reference computation differ there by more than rounding).
+fn uniform<const D: usize>(shape: [usize; D], half: f32, seed: u64, device: &Device) -> Tensor<D> {
+    let mut s = rpf_core::Stream::derive("model test inputs", &[seed]);
+    let n = shape.iter().product();
+    let v: Vec<f32> = (0..n)
+        .map(|_| half * (2.0 * s.uniform() as f32 - 1.0))
+        .collect();
+    Tensor::from_data(TensorData::new(v, shape), device)
+}
+
 fn host<const D: usize>(t: Tensor<D>) -> Vec<f32> {
     t.into_data().try_into_vec::<f32>().unwrap()
 }
@@ -494,11 +507,7 @@ fn phi_of_a_chunked_stack_equals_phi_of_each_image() {
     const { assert!(256 * 64 * 64 * 4 >= rpf_model::PHI_CHUNK_BYTES) };
     let device = plain();
     let model = RpfModel::new(&config, &device).unwrap();
-    let x = Tensor::<4>::random(
-        [3, 64, 64, 3],
-        burn::tensor::Distribution::Uniform(-0.5, 0.5),
-        &device,
-    );
+    let x = uniform([3, 64, 64, 3], 0.5, 1, &device);
     let all = host(model.phi().forward_reference(x.clone()));
     for i in 0..3 {
         let one = host(model.phi().forward_reference(x.clone().narrow(0, i, 1)));
@@ -518,16 +527,8 @@ fn phis_fused_kernels_equal_burns_operations_forward_and_backward() {
     };
     let device = autodiff();
     let model = RpfModel::new(&config, &device).unwrap();
-    let images = Tensor::<4>::random(
-        [5, 32, 32, 3],
-        burn::tensor::Distribution::Uniform(-1.0, 1.0),
-        &device,
-    );
-    let target = Tensor::<2>::random(
-        [5, config.feature_dim],
-        burn::tensor::Distribution::Uniform(-1.0, 1.0),
-        &device,
-    );
+    let images = uniform([5, 32, 32, 3], 1.0, 2, &device);
+    let target = uniform([5, config.feature_dim], 1.0, 3, &device);
     let run = |fused: bool| {
         let x = images.clone().require_grad();
         let y = if fused {
