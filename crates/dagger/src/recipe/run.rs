@@ -483,34 +483,43 @@ impl Recipe<'_> {
         .map(|&(k, d)| override_value(&overrides, k).unwrap_or(d as f64))
         .sum();
         let frozen_rate = frozen_rate(width);
+        // Every rate is one of episodes of the base length (J = 30, T =
+        // 40): an episode of T steps costs T / 40 of one.
         let select_eps: f64 = self
             .suites
             .iter()
-            .map(|s| s.manifest.episodes.len() as f64)
+            .flat_map(|s| &s.manifest.episodes)
+            .map(|e| f64::from(e.episode.t) / BASE_T)
             .sum::<f64>()
             / rate::SELECT;
         let rollout_eps = self.rollouts.as_ref().map_or(0.0, |r| {
             f64::from(r.shard_count()) * f64::from(r.episodes_per_shard)
         });
-        let train = phase.steps as f64 * batch
+        let rollout_len = self.rollouts.as_ref().map_or(1.0, mean_length);
+        let rounds = phase.beta.len() as f64;
+        // The rounds train on the data so far and the roll-outs added to
+        // it, half of the phase's on average.
+        let added = rollout_eps * rounds / 2.0;
+        let train_len = if phase.beta.is_empty() || data_episodes as f64 + added == 0.0 {
+            1.0
+        } else {
+            (data_episodes as f64 + added * rollout_len) / (data_episodes as f64 + added)
+        };
+        let train = phase.steps as f64 * batch * train_len
             / if phase.kind.frozen() {
                 frozen_rate
             } else {
                 rate::FULL
             };
         let cache = data_episodes as f64 / rate::CACHE;
-        let rounds = phase.beta.len() as f64;
+        let rollouts = rollout_eps * rollout_len;
         match phase.kind {
             PhaseKind::Train | PhaseKind::Frozen => train + 2.0 * select_eps,
             PhaseKind::Refresh => train + cache + 2.0 * select_eps,
             PhaseKind::Cache => cache,
-            PhaseKind::Dagger => rounds * (rollout_eps / rate::ROLLOUTS + train + select_eps),
+            PhaseKind::Dagger => rounds * (rollouts / rate::ROLLOUTS + train + select_eps),
             PhaseKind::FrozenDagger => {
-                rounds
-                    * (rollout_eps / rate::ROLLOUTS
-                        + rollout_eps / rate::CACHE
-                        + train
-                        + select_eps)
+                rounds * (rollouts / rate::ROLLOUTS + rollouts / rate::CACHE + train + select_eps)
             }
         }
     }
@@ -528,6 +537,19 @@ impl Recipe<'_> {
         }
         s
     }
+}
+
+/// Execution steps of an episode of the base length the rates are
+/// measured on (J = 30, T = ceil(4 J / 3)).
+const BASE_T: f64 = 40.0;
+
+/// A dataset's mean episode length in base episodes: its T (or ceil(4 J /
+/// 3) of each J it draws from, uniformly) over [`BASE_T`].
+fn mean_length(cfg: &DatagenConfig) -> f64 {
+    let e = &cfg.episodes;
+    let js = e.j.values();
+    let t = |j: u32| f64::from(e.t.unwrap_or((4 * j).div_ceil(3)));
+    js.iter().map(|&j| t(j)).sum::<f64>() / js.len().max(1) as f64 / BASE_T
 }
 
 /// Episodes per second of a frozen step of a controller whose memory,
@@ -1228,6 +1250,8 @@ fn cache(
 
 #[cfg(test)]
 mod tests {
+    use rpf_datagen::config::Lengths;
+
     use super::*;
 
     #[test]
@@ -1237,6 +1261,20 @@ mod tests {
         let wide = frozen_rate(640.0);
         assert!((wide - 85.0).abs() < 2.0, "{wide}");
         assert!(frozen_rate(480.0) < 220.0 && frozen_rate(480.0) > wide);
+    }
+
+    #[test]
+    fn long_roll_outs_are_estimated_at_their_length() {
+        let mut cfg: DatagenConfig = toml::from_str(include_str!(
+            "../../../../configs/datagen/recipe-rollouts-large.toml"
+        ))
+        .unwrap();
+        // J = 20, 30, 45, 60, 90: T = 27, 40, 60, 80, 120.
+        assert!((mean_length(&cfg) - 327.0 / 200.0).abs() < 1e-9);
+        cfg.episodes.j = Lengths::One(30);
+        assert!((mean_length(&cfg) - 1.0).abs() < 1e-9);
+        cfg.episodes.t = Some(80);
+        assert!((mean_length(&cfg) - 2.0).abs() < 1e-9);
     }
 
     #[test]
