@@ -40,6 +40,13 @@
 //!
 //! A valid step whose good-action set is empty carries no training signal and
 //! is left out of the loss and the accuracy.
+//!
+//! A **keyed** batch ([`EpisodeBatch::keyed`]) holds each image's content
+//! key ([`image_key`], 32 bytes) in `ref_keys` / `observation_keys` instead
+//! of its pixels (`ref_images` and `observations` stay empty): all a model
+//! whose phi features come from a [`FeatureCache`] needs, and what a
+//! frozen-phi run keeps of its shards in memory. Such a batch converts to
+//! tensors only with the cache ([`crate::RpfModel::prepare_cached`]).
 
 use burn::tensor::{Device, Int, Tensor, TensorData};
 use rpf_core::Pose;
@@ -61,6 +68,16 @@ pub fn pose_features(x: f32, y: f32, theta: f32) -> [f32; 4] {
     [x / POSITION_SCALE_M, y / POSITION_SCALE_M, c, s]
 }
 
+/// The content key of an image ([`image_key`] of its HWC bytes).
+pub type ImageKey = [u8; 32];
+
+/// One image of a batch: its pixels, or in a keyed batch its key.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum ImageRef<'a> {
+    Pixels(&'a [u8]),
+    Key(&'a ImageKey),
+}
+
 /// The memory side of a batch: references and the paths to walk, without
 /// observations. This is what the step-wise controller needs.
 #[derive(Clone, Debug, PartialEq, Default)]
@@ -73,8 +90,13 @@ pub struct MemoryBatch {
     pub memory_len: usize,
     /// Number of distinct references R.
     pub num_references: usize,
-    /// `[R, J, H, W, 3]` reference images.
+    /// `[R, J, H, W, 3]` reference images (empty in a keyed batch).
     pub ref_images: Vec<u8>,
+    /// `[R, J]` content keys of the reference images, in a keyed batch
+    /// (zero keys on padding); empty otherwise.
+    pub ref_keys: Vec<ImageKey>,
+    /// Whether the batch holds image keys instead of pixels.
+    pub keyed: bool,
     /// `[R, J, 3]` reference poses relative to the reference start.
     pub ref_poses: Vec<f32>,
     /// `[R, J]` memory validity.
@@ -101,8 +123,11 @@ pub struct EpisodeBatch {
     pub memory: MemoryBatch,
     /// Padded roll-out length T.
     pub steps: usize,
-    /// `[B, T, H, W, 3]` observations.
+    /// `[B, T, H, W, 3]` observations (empty in a keyed batch).
     pub observations: Vec<u8>,
+    /// `[B, T]` content keys of the observations in a keyed batch (zero
+    /// keys on padding); empty otherwise.
+    pub observation_keys: Vec<ImageKey>,
     /// `[B, T]` good-action bit masks.
     pub good_actions: Vec<u8>,
     /// `[B, T]` the action executed at each step (its code; 0 on padding):
@@ -184,16 +209,64 @@ impl MemoryBatch {
                 n * il
             ));
         }
+        if self.keyed {
+            return err("a keyed batch takes image keys, not pixels".into());
+        }
         let pad = self.memory_len - n;
         self.ref_images.extend_from_slice(images);
         self.ref_images.resize(self.ref_images.len() + pad * il, 0);
+        Ok(self.push_reference_poses(poses))
+    }
+
+    /// [`Self::push_reference`] of a keyed batch: `keys` holds the content
+    /// key of each of the reference's images.
+    pub fn push_reference_keys(
+        &mut self,
+        keys: &[ImageKey],
+        poses: &[[f32; 3]],
+    ) -> Result<usize, ModelError> {
+        let n = poses.len();
+        if n == 0 || n > self.memory_len {
+            return err(format!(
+                "reference of {n} steps does not fit memory length {}",
+                self.memory_len
+            ));
+        }
+        if keys.len() != n {
+            return err(format!(
+                "reference of {n} steps has {} image keys",
+                keys.len()
+            ));
+        }
+        if !self.keyed {
+            return err("a batch of pixels takes images, not image keys".into());
+        }
+        self.ref_keys.extend_from_slice(keys);
+        self.ref_keys
+            .resize(self.ref_keys.len() + self.memory_len - n, [0; 32]);
+        Ok(self.push_reference_poses(poses))
+    }
+
+    fn push_reference_poses(&mut self, poses: &[[f32; 3]]) -> usize {
+        let n = poses.len();
         for p in poses {
             self.ref_poses.extend_from_slice(p);
         }
-        self.ref_poses.resize(self.ref_poses.len() + pad * 3, 0.0);
+        self.ref_poses
+            .resize(self.ref_poses.len() + (self.memory_len - n) * 3, 0.0);
         self.memory_mask.extend((0..self.memory_len).map(|j| j < n));
         self.num_references += 1;
-        Ok(self.num_references - 1)
+        self.num_references - 1
+    }
+
+    /// Reference image `i` (of `[R * J]`).
+    pub(crate) fn ref_image(&self, i: usize) -> ImageRef<'_> {
+        if self.keyed {
+            ImageRef::Key(&self.ref_keys[i])
+        } else {
+            let il = self.image_len();
+            ImageRef::Pixels(&self.ref_images[i * il..(i + 1) * il])
+        }
     }
 
     /// Add an episode walking `path` through one of the references.
@@ -249,12 +322,14 @@ impl MemoryBatch {
                 self.height, self.width
             ));
         }
+        let (pixels, keys) = if self.keyed {
+            (0, r * j)
+        } else {
+            (r * j * self.image_len(), 0)
+        };
         let checks = [
-            (
-                "ref_images",
-                self.ref_images.len(),
-                r * j * self.image_len(),
-            ),
+            ("ref_images", self.ref_images.len(), pixels),
+            ("ref_keys", self.ref_keys.len(), keys),
             ("ref_poses", self.ref_poses.len(), r * j * 3),
             ("memory_mask", self.memory_mask.len(), r * j),
             ("reference_index", self.reference_index.len(), b),
@@ -316,6 +391,14 @@ impl EpisodeBatch {
         }
     }
 
+    /// [`Self::new`] holding image keys instead of pixels (see the module
+    /// documentation).
+    pub fn keyed(height: usize, width: usize, memory_len: usize, steps: usize) -> Self {
+        let mut b = Self::new(height, width, memory_len, steps);
+        b.memory.keyed = true;
+        b
+    }
+
     /// Add a reference; see [`MemoryBatch::push_reference`].
     pub fn push_reference(
         &mut self,
@@ -323,6 +406,26 @@ impl EpisodeBatch {
         poses: &[[f32; 3]],
     ) -> Result<usize, ModelError> {
         self.memory.push_reference(images, poses)
+    }
+
+    /// Add a reference by its images' keys; see
+    /// [`MemoryBatch::push_reference_keys`].
+    pub fn push_reference_keys(
+        &mut self,
+        keys: &[ImageKey],
+        poses: &[[f32; 3]],
+    ) -> Result<usize, ModelError> {
+        self.memory.push_reference_keys(keys, poses)
+    }
+
+    /// Observation `i` (of `[B * T]`).
+    pub(crate) fn observation(&self, i: usize) -> ImageRef<'_> {
+        if self.memory.keyed {
+            ImageRef::Key(&self.observation_keys[i])
+        } else {
+            let il = self.memory.image_len();
+            ImageRef::Pixels(&self.observations[i * il..(i + 1) * il])
+        }
     }
 
     /// Add an episode: its path through a reference, its `n <= steps`
@@ -335,6 +438,59 @@ impl EpisodeBatch {
         good_actions: &[u8],
         actions: &[u8],
     ) -> Result<(), ModelError> {
+        self.check_steps(good_actions, actions)?;
+        let n = good_actions.len();
+        let il = self.memory.image_len();
+        if observations.len() != n * il {
+            return err(format!(
+                "episode of {n} steps has {} observation bytes, expected {}",
+                observations.len(),
+                n * il
+            ));
+        }
+        if self.memory.keyed {
+            return err("a keyed batch takes image keys, not pixels".into());
+        }
+        self.memory.push_path(path)?;
+        let pad = self.steps - n;
+        self.observations.extend_from_slice(observations);
+        self.observations
+            .resize(self.observations.len() + pad * il, 0);
+        self.push_labels(good_actions, actions);
+        Ok(())
+    }
+
+    /// [`Self::push_episode`] of a keyed batch: `observations` holds the
+    /// content key of each observation.
+    pub fn push_episode_keys(
+        &mut self,
+        path: PathSpec<'_>,
+        observations: &[ImageKey],
+        good_actions: &[u8],
+        actions: &[u8],
+    ) -> Result<(), ModelError> {
+        let n = good_actions.len();
+        if observations.len() != n {
+            return err(format!(
+                "episode of {n} steps has {} observation keys",
+                observations.len()
+            ));
+        }
+        if !self.memory.keyed {
+            return err("a batch of pixels takes images, not image keys".into());
+        }
+        self.check_steps(good_actions, actions)?;
+        self.memory.push_path(path)?;
+        self.observation_keys.extend_from_slice(observations);
+        self.observation_keys
+            .resize(self.observation_keys.len() + self.steps - n, [0; 32]);
+        self.push_labels(good_actions, actions);
+        Ok(())
+    }
+
+    /// Check an episode's labels and executed actions (one per step, at
+    /// most `steps`).
+    fn check_steps(&self, good_actions: &[u8], actions: &[u8]) -> Result<(), ModelError> {
         let n = good_actions.len();
         if actions.len() != n {
             return err(format!(
@@ -347,18 +503,10 @@ impl EpisodeBatch {
                 "executed action code {a} (expected 0..{NUM_ACTIONS})"
             ));
         }
-        let il = self.memory.image_len();
         if n == 0 || n > self.steps {
             return err(format!(
                 "episode of {n} steps does not fit {} steps",
                 self.steps
-            ));
-        }
-        if observations.len() != n * il {
-            return err(format!(
-                "episode of {n} steps has {} observation bytes, expected {}",
-                observations.len(),
-                n * il
             ));
         }
         if let Some(g) = good_actions.iter().find(|&&g| g >= 1 << NUM_ACTIONS) {
@@ -366,17 +514,17 @@ impl EpisodeBatch {
                 "good-action mask {g:#b} has bits beyond {NUM_ACTIONS} actions"
             ));
         }
-        self.memory.push_path(path)?;
+        Ok(())
+    }
+
+    fn push_labels(&mut self, good_actions: &[u8], actions: &[u8]) {
+        let n = good_actions.len();
         let pad = self.steps - n;
-        self.observations.extend_from_slice(observations);
-        self.observations
-            .resize(self.observations.len() + pad * il, 0);
         self.good_actions.extend_from_slice(good_actions);
         self.good_actions.resize(self.good_actions.len() + pad, 0);
         self.actions.extend_from_slice(actions);
         self.actions.resize(self.actions.len() + pad, 0);
         self.step_mask.extend((0..self.steps).map(|t| t < n));
-        Ok(())
     }
 
     /// Number of episodes B.
@@ -392,12 +540,14 @@ impl EpisodeBatch {
         if t == 0 {
             return err("zero steps".into());
         }
+        let (pixels, keys) = if self.memory.keyed {
+            (0, b * t)
+        } else {
+            (b * t * self.memory.image_len(), 0)
+        };
         let checks = [
-            (
-                "observations",
-                self.observations.len(),
-                b * t * self.memory.image_len(),
-            ),
+            ("observations", self.observations.len(), pixels),
+            ("observation_keys", self.observation_keys.len(), keys),
             ("good_actions", self.good_actions.len(), b * t),
             ("actions", self.actions.len(), b * t),
             ("step_mask", self.step_mask.len(), b * t),
@@ -487,17 +637,26 @@ pub(crate) enum Packer<'a> {
 }
 
 impl Packer<'_> {
-    /// Append one HWC image; returns its row.
-    pub(crate) fn push(&mut self, hwc: &[u8]) -> usize {
+    /// Append one image; returns its row. An image given by its key packs
+    /// only into features (a keyed batch without a cache is refused before
+    /// anything is packed; zeros stand for it here).
+    pub(crate) fn push(&mut self, image: ImageRef<'_>) -> usize {
         match self {
-            Packer::Images(p) => p.push(hwc),
+            Packer::Images(p) => match image {
+                ImageRef::Pixels(hwc) => p.push(hwc),
+                ImageRef::Key(_) => p.push(&vec![0; p.image_len]),
+            },
             Packer::Features {
                 cache,
                 data,
                 count,
                 missing,
             } => {
-                match cache.get(&image_key(hwc)) {
+                let found = match image {
+                    ImageRef::Pixels(hwc) => cache.get(&image_key(hwc)),
+                    ImageRef::Key(k) => cache.get(k),
+                };
+                match found {
                     Some(f) => data.extend_from_slice(f),
                     None => {
                         *missing += 1;
@@ -653,7 +812,6 @@ pub(crate) fn memory_tensors(
 ) -> (MemoryTensors, Option<Vec<i64>>) {
     let visual = inputs.visual;
     let (b, j) = (m.num_episodes, m.memory_len);
-    let il = m.image_len();
 
     // Reference images: only those of referenced, valid steps, once each.
     let image_rows = if visual {
@@ -662,7 +820,7 @@ pub(crate) fn memory_tensors(
             for k in 0..j {
                 let i = r * j + k;
                 if m.memory_mask[i] && ref_row[i] == usize::MAX {
-                    ref_row[i] = packer.push(&m.ref_images[i * il..(i + 1) * il]);
+                    ref_row[i] = packer.push(m.ref_image(i));
                 }
             }
         }
@@ -800,7 +958,9 @@ pub(crate) fn batch_tensors_with(
     if b == 0 {
         return err("no episodes".into());
     }
-    let il = m.image_len();
+    if m.keyed && cache.is_none() {
+        return err("a batch of image keys needs phi's feature cache (prepare_cached)".into());
+    }
     let capacity = if visual { m.num_references * j } else { 0 } + b * t;
     let mut packer = match cache {
         Some(cache) => Packer::Features {
@@ -816,7 +976,7 @@ pub(crate) fn batch_tensors_with(
     let mut obs_rows = Vec::with_capacity(b * t);
     for i in 0..b * t {
         obs_rows.push(if batch.step_mask[i] {
-            packer.push(&batch.observations[i * il..(i + 1) * il]) as i64
+            packer.push(batch.observation(i)) as i64
         } else {
             -1
         });
@@ -862,8 +1022,8 @@ pub(crate) fn batch_tensors_with(
             for s in 0..t {
                 let i = e * t + s;
                 let f = if s > 0 && batch.step_mask[i] {
-                    let image = |k: usize| &batch.observations[k * il..(k + 1) * il];
-                    feedback(Some(batch.actions[i - 1]), image(i) == image(i - 1))
+                    let unchanged = batch.observation(i) == batch.observation(i - 1);
+                    feedback(Some(batch.actions[i - 1]), unchanged)
                 } else {
                     feedback(None, false)
                 };

@@ -34,8 +34,8 @@ pub mod synthetic;
 mod train;
 
 pub use batch::{
-    BatchTensors, EpisodeBatch, FEEDBACK_DIM, MemoryBatch, NUM_ACTIONS, POSITION_SCALE_M, PathSpec,
-    pose_features,
+    BatchTensors, EpisodeBatch, FEEDBACK_DIM, ImageKey, MemoryBatch, NUM_ACTIONS, POSITION_SCALE_M,
+    PathSpec, pose_features,
 };
 pub use bench::{BenchOptions, BenchPreset, BenchReport, PhaseTimes, bench_training};
 pub use config::{MemoryPoses, ModelConfig, Variant};

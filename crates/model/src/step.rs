@@ -90,6 +90,11 @@ impl<'m> Controller<'m> {
         if memory.num_episodes == 0 {
             return Err(ModelError::Batch("no episodes".into()));
         }
+        if memory.keyed {
+            return Err(ModelError::Batch(
+                "the controller encodes its memory's pixels: a batch of image keys has none".into(),
+            ));
+        }
         let (h, w) = (memory.height, memory.width);
         let c = this.config();
         if (h, w) != (c.image_height, c.image_width) {

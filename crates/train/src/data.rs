@@ -24,7 +24,15 @@
 //! channel, so at most two windows of decoded episodes are held at any
 //! time (the one being consumed, whose episodes are released as they are
 //! batched, and the next), whatever the size of the dataset.
+//!
+//! A frozen-phi run needs no pixels, only the images' content keys that
+//! its feature cache is indexed by. Its stream ([`EpisodeStream::keyed`])
+//! reads each shard once (hash checked, decoded), replaces every image by
+//! its key ([`ImageKeys`]) and keeps the shard so in memory for the rest of
+//! the run, about 3 KB an episode instead of 0.3 MB: later epochs neither
+//! read, decompress nor hash again, and the batches are the same ones.
 
+use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -33,7 +41,7 @@ use std::thread::JoinHandle;
 
 use rpf_core::fsio::FsError;
 use rpf_core::{ContentHash, ImageSize, Pose, Stream};
-use rpf_model::{EpisodeBatch, PathSpec};
+use rpf_model::{EpisodeBatch, ImageKey, PathSpec, image_key};
 use rpf_shards::{DatasetManifest, EpisodeRecord, ShardEntry, ShardError, ShardReader, shard_path};
 use serde::{Deserialize, Serialize};
 
@@ -172,13 +180,59 @@ pub fn read_shard(
     Ok(out)
 }
 
+/// The content keys of an episode's images ([`image_key`] of each), what a
+/// frozen-phi stream keeps of them.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct ImageKeys {
+    /// One per reference image.
+    pub reference: Vec<ImageKey>,
+    /// One per observation.
+    pub observations: Vec<ImageKey>,
+}
+
+impl ImageKeys {
+    /// The keys of `record`'s images.
+    pub fn of(record: &EpisodeRecord) -> Self {
+        let il = (usize::from(record.height) * usize::from(record.width) * 3).max(1);
+        let keys = |images: &[u8]| images.chunks_exact(il).map(image_key).collect();
+        Self {
+            reference: keys(&record.ref_images),
+            observations: keys(&record.obs_images),
+        }
+    }
+}
+
+/// Replace the images of `record` by their keys.
+pub fn keyed(mut record: EpisodeRecord) -> (EpisodeRecord, ImageKeys) {
+    let keys = ImageKeys::of(&record);
+    record.ref_images = Vec::new();
+    record.obs_images = Vec::new();
+    (record, keys)
+}
+
+/// Episodes from the stream: their records, and in a keyed stream their
+/// images' keys (the records' image buffers are then empty).
+#[derive(Clone, Debug)]
+pub struct Episodes {
+    /// The records.
+    pub records: Vec<EpisodeRecord>,
+    /// One per record, in a keyed stream.
+    pub keys: Option<Vec<ImageKeys>>,
+}
+
+/// An episode of a window.
+type Item = (EpisodeRecord, Option<ImageKeys>);
+
 /// A loaded, shuffled window.
 #[derive(Debug)]
 struct Window {
     epoch: u64,
     window: u64,
-    episodes: Vec<EpisodeRecord>,
+    episodes: Vec<Item>,
 }
+
+/// The keyed shards read so far, by file hash.
+type Memo = HashMap<ContentHash, Arc<Vec<(EpisodeRecord, ImageKeys)>>>;
 
 /// Where the shards of a dataset are and what they must hold.
 #[derive(Clone, Debug)]
@@ -216,13 +270,37 @@ fn load_window(
     epoch: u64,
     window: u64,
     stop: &AtomicBool,
+    memo: Option<&mut Memo>,
 ) -> Result<Window, TrainError> {
-    let mut all = Vec::new();
-    for entry in order.window_entries(epoch, window) {
-        let (name, dir) = source.locate(&entry);
-        all.extend(read_shard(&dir, name, &entry, source.image, stop)?);
+    let mut all: Vec<Item> = Vec::new();
+    match memo {
+        None => {
+            for entry in order.window_entries(epoch, window) {
+                let (name, dir) = source.locate(&entry);
+                let records = read_shard(&dir, name, &entry, source.image, stop)?;
+                all.extend(records.into_iter().map(|r| (r, None)));
+            }
+        }
+        Some(memo) => {
+            for entry in order.window_entries(epoch, window) {
+                let shard = match memo.get(&entry.file_hash) {
+                    Some(shard) => shard.clone(),
+                    None => {
+                        let (name, dir) = source.locate(&entry);
+                        let records = read_shard(&dir, name, &entry, source.image, stop)?;
+                        let shard = Arc::new(records.into_iter().map(keyed).collect::<Vec<_>>());
+                        // A shard cut short by a stop is not kept.
+                        if !stop.load(Ordering::Relaxed) {
+                            memo.insert(entry.file_hash, shard.clone());
+                        }
+                        shard
+                    }
+                };
+                all.extend(shard.iter().map(|(r, k)| (r.clone(), Some(k.clone()))));
+            }
+        }
     }
-    let mut slots: Vec<Option<EpisodeRecord>> = all.into_iter().map(Some).collect();
+    let mut slots: Vec<Option<Item>> = all.into_iter().map(Some).collect();
     let episodes = order
         .episode_order(epoch, window, slots.len())
         .into_iter()
@@ -241,16 +319,18 @@ fn producer(
     start: Cursor,
     tx: SyncSender<Result<Window, TrainError>>,
     stop: Arc<AtomicBool>,
+    keyed: bool,
 ) {
     let windows = order.windows();
     let (mut epoch, mut window) = (start.epoch, start.window);
+    let mut memo = keyed.then(Memo::new);
     while !stop.load(Ordering::Relaxed) {
         if window >= windows {
             epoch += 1;
             window = 0;
             continue;
         }
-        let w = load_window(&order, &source, epoch, window, &stop);
+        let w = load_window(&order, &source, epoch, window, &stop, memo.as_mut());
         let failed = w.is_err();
         if tx.send(w).is_err() || failed {
             return;
@@ -280,6 +360,26 @@ impl EpisodeStream {
         source: DatasetSource,
         cursor: Cursor,
     ) -> Result<Self, TrainError> {
+        Self::start_with(order, source, cursor, false)
+    }
+
+    /// [`Self::start`] for a frozen-phi run: the episodes come with their
+    /// images' keys instead of their pixels, and each shard is read once
+    /// (see the module documentation). The same episodes in the same order.
+    pub fn keyed(
+        order: DataOrder,
+        source: DatasetSource,
+        cursor: Cursor,
+    ) -> Result<Self, TrainError> {
+        Self::start_with(order, source, cursor, true)
+    }
+
+    fn start_with(
+        order: DataOrder,
+        source: DatasetSource,
+        cursor: Cursor,
+        keyed: bool,
+    ) -> Result<Self, TrainError> {
         if order.episodes_per_epoch() == 0 {
             return Err(TrainError::Invalid {
                 what: "dataset manifest",
@@ -293,7 +393,7 @@ impl EpisodeStream {
             let (order, stop) = (order.clone(), stop.clone());
             std::thread::Builder::new()
                 .name("rpf-train-reader".into())
-                .spawn(move || producer(order, source, cursor, tx, stop))
+                .spawn(move || producer(order, source, cursor, tx, stop, keyed))
                 .map_err(|e| TrainError::Reader(e.to_string()))?
         };
         Ok(Self {
@@ -346,8 +446,8 @@ impl EpisodeStream {
         Ok(())
     }
 
-    /// The next episode of the stream.
-    pub fn next_episode(&mut self) -> Result<EpisodeRecord, TrainError> {
+    /// The next episode of the stream (its images' keys in a keyed stream).
+    fn next_item(&mut self) -> Result<Item, TrainError> {
         loop {
             let needs_window = match &self.current {
                 None => true,
@@ -362,7 +462,7 @@ impl EpisodeStream {
                 .as_mut()
                 .ok_or_else(|| TrainError::Reader("no window".into()))?;
             let i = self.cursor.position as usize;
-            let ep = std::mem::replace(&mut w.episodes[i], empty_record());
+            let ep = std::mem::replace(&mut w.episodes[i], (empty_record(), None));
             self.cursor.position += 1;
             if self.skip > 0 {
                 self.skip -= 1;
@@ -372,9 +472,22 @@ impl EpisodeStream {
         }
     }
 
+    /// The next episode of the stream.
+    pub fn next_episode(&mut self) -> Result<EpisodeRecord, TrainError> {
+        Ok(self.next_item()?.0)
+    }
+
     /// The next `n` episodes.
-    pub fn next_episodes(&mut self, n: usize) -> Result<Vec<EpisodeRecord>, TrainError> {
-        (0..n).map(|_| self.next_episode()).collect()
+    pub fn next_episodes(&mut self, n: usize) -> Result<Episodes, TrainError> {
+        let mut records = Vec::with_capacity(n);
+        let mut keys = Vec::with_capacity(n);
+        for _ in 0..n {
+            let (r, k) = self.next_item()?;
+            records.push(r);
+            keys.extend(k);
+        }
+        let keys = (keys.len() == records.len() && !keys.is_empty()).then_some(keys);
+        Ok(Episodes { records, keys })
     }
 }
 
@@ -423,35 +536,60 @@ fn empty_record() -> EpisodeRecord {
 /// roll-outs of one demonstration) share one reference, so its images are
 /// encoded once.
 pub fn make_batch(records: &[EpisodeRecord]) -> Result<EpisodeBatch, TrainError> {
+    make_batch_with(records, None)
+}
+
+/// [`make_batch`] of a keyed stream's episodes (see [`Episodes`]): a keyed
+/// batch when `keys` are given, one per record.
+pub fn make_batch_with(
+    records: &[EpisodeRecord],
+    keys: Option<&[ImageKeys]>,
+) -> Result<EpisodeBatch, TrainError> {
     let first = records
         .first()
         .ok_or_else(|| TrainError::Reader("empty batch".into()))?;
+    if keys.is_some_and(|k| k.len() != records.len()) {
+        return Err(TrainError::Reader(format!(
+            "{} episodes with {} sets of image keys",
+            records.len(),
+            keys.map_or(0, <[_]>::len)
+        )));
+    }
     let (h, w) = (usize::from(first.height), usize::from(first.width));
     let j = records.iter().map(|r| r.ref_len()).max().unwrap_or(1);
     let t = records.iter().map(|r| r.steps()).max().unwrap_or(1);
-    let mut batch = EpisodeBatch::new(h, w, j, t);
+    let mut batch = match keys {
+        Some(_) => EpisodeBatch::keyed(h, w, j, t),
+        None => EpisodeBatch::new(h, w, j, t),
+    };
     let mut refs: Vec<(ContentHash, usize)> = Vec::new();
-    for r in records {
-        let key = reference_key(r);
+    for (e, r) in records.iter().enumerate() {
+        let k = keys.map(|k| &k[e]);
+        let key = match k {
+            Some(k) => keyed_reference_key(r, k),
+            None => reference_key(r),
+        };
         let reference = match refs.iter().find(|(k, _)| *k == key) {
             Some(&(_, i)) => i,
             None => {
-                let i = batch.push_reference(&r.ref_images, &r.ref_poses)?;
+                let i = match k {
+                    Some(k) => batch.push_reference_keys(&k.reference, &r.ref_poses)?,
+                    None => batch.push_reference(&r.ref_images, &r.ref_poses)?,
+                };
                 refs.push((key, i));
                 i
             }
         };
-        batch.push_episode(
-            PathSpec {
-                reference,
-                actions: &r.path_actions,
-                poses: &r.path_poses,
-                homing_start: r.homing.then_some(r.walk_start),
-            },
-            &r.obs_images,
-            &r.good,
-            &r.actions,
-        )?;
+        let path = PathSpec {
+            reference,
+            actions: &r.path_actions,
+            poses: &r.path_poses,
+            homing_start: r.homing.then_some(r.walk_start),
+        };
+        match k {
+            Some(k) => batch.push_episode_keys(path, &k.observations, &r.good, &r.actions)?,
+            None => batch.push_episode(path, &r.obs_images, &r.good, &r.actions)?,
+        }
     }
     Ok(batch)
 }
@@ -459,8 +597,18 @@ pub fn make_batch(records: &[EpisodeRecord]) -> Result<EpisodeBatch, TrainError>
 /// The key that identifies an episode's reference (its images and poses):
 /// episodes with equal keys share one reference in a batch.
 pub fn reference_key(r: &EpisodeRecord) -> ContentHash {
-    let mut bytes = Vec::with_capacity(r.ref_images.len() + r.ref_poses.len() * 12);
-    bytes.extend_from_slice(&r.ref_images);
+    reference_key_of(&r.ref_images, r)
+}
+
+/// [`reference_key`] of a keyed episode: its reference images' keys stand
+/// for their pixels (equal keys, equal images).
+fn keyed_reference_key(r: &EpisodeRecord, keys: &ImageKeys) -> ContentHash {
+    reference_key_of(keys.reference.as_flattened(), r)
+}
+
+fn reference_key_of(images: &[u8], r: &EpisodeRecord) -> ContentHash {
+    let mut bytes = Vec::with_capacity(images.len() + r.ref_poses.len() * 12);
+    bytes.extend_from_slice(images);
     for p in &r.ref_poses {
         for v in p {
             bytes.extend_from_slice(&v.to_le_bytes());

@@ -348,7 +348,12 @@ pub fn train(
         }
         None => None,
     };
-    let mut stream = EpisodeStream::start(order.clone(), source, cursor)?;
+    // A frozen-phi run reads each shard once and keeps its images' keys.
+    let mut stream = if features.is_some() {
+        EpisodeStream::keyed(order.clone(), source, cursor)?
+    } else {
+        EpisodeStream::start(order.clone(), source, cursor)?
+    };
     while progress.step < total {
         let (updated, rec) = step::step(
             cfg,

@@ -719,3 +719,98 @@ fn init_phi_starts_another_variant_from_a_models_phi_and_trains_it_frozen() {
     .unwrap_err();
     assert!(both.to_string().contains("exclude"), "{both}");
 }
+
+#[test]
+fn a_keyed_stream_gives_the_same_episodes_and_batches_and_reads_each_shard_once() {
+    use rpf_core::ImageSize;
+    use rpf_train::data::{
+        Cursor, DatasetSource, EpisodeStream, ImageKeys, make_batch, make_batch_with,
+    };
+    use rpf_train::features::load_features;
+
+    // A copy of the dataset, so that its shards can be taken away.
+    let t = tempfile::tempdir().unwrap();
+    let copy = t.path().join("datasets");
+    let m = DatasetManifest::read(&fixture().manifest).unwrap();
+    let (src, dst) = (datasets().join(&m.name), copy.join(&m.name));
+    std::fs::create_dir_all(dst.join("shards")).unwrap();
+    for e in &m.shards {
+        std::fs::copy(shard_path(&src, &e.key), shard_path(&dst, &e.key)).unwrap();
+    }
+    let image = ImageSize::new(32, 32);
+    let source = DatasetSource::new(&m, &copy, image);
+    let order = DataOrder::new(7, m.shards.clone(), 1);
+    let per_epoch = order.episodes_per_epoch() as usize;
+    let mut plain = EpisodeStream::start(order.clone(), source.clone(), Cursor::default()).unwrap();
+    let mut keyed = EpisodeStream::keyed(order, source.clone(), Cursor::default()).unwrap();
+
+    let init = t.path().join("init");
+    two_step_run(&init);
+    let device = rpf_model::burn::tensor::Device::flex();
+    let model = RpfModel::load(&init.join("model"), &device).unwrap();
+    let cache = load_features(
+        &model,
+        &m,
+        &source,
+        &t.path().join("features"),
+        &AtomicBool::new(false),
+        &mut |_| {},
+    )
+    .unwrap();
+    let logits = |batch: &rpf_model::EpisodeBatch| -> Vec<u32> {
+        let tensors = model.prepare_cached(batch, &cache).unwrap();
+        let v: Vec<f32> = model
+            .forward(&tensors)
+            .logits
+            .into_data()
+            .try_into_vec()
+            .unwrap();
+        v.iter().map(|x| x.to_bits()).collect()
+    };
+
+    // The first epoch: the same episodes in the same order, keyed, and
+    // batches whose model outputs are the same bits.
+    for _ in 0..per_epoch / 3 {
+        let p = plain.next_episodes(3).unwrap();
+        let k = keyed.next_episodes(3).unwrap();
+        assert!(p.keys.is_none());
+        let keys = k.keys.clone().expect("a keyed stream gives keys");
+        for ((a, b), kb) in p.records.iter().zip(&k.records).zip(&keys) {
+            assert_eq!(
+                (a.episode, a.seed, &a.actions),
+                (b.episode, b.seed, &b.actions)
+            );
+            assert!(b.ref_images.is_empty() && b.obs_images.is_empty());
+            assert_eq!(&ImageKeys::of(a), kb);
+            let mut stripped = a.clone();
+            stripped.ref_images.clear();
+            stripped.obs_images.clear();
+            assert_eq!(&stripped, b);
+        }
+        let pb = make_batch(&p.records).unwrap();
+        let kb = make_batch_with(&k.records, Some(&keys)).unwrap();
+        assert!(kb.observations.is_empty() && kb.memory.ref_images.is_empty());
+        assert_eq!(logits(&pb), logits(&kb));
+        // A keyed batch has no pixels for phi.
+        let e = model.prepare(&kb).unwrap_err().to_string();
+        assert!(e.contains("image keys"), "{e}");
+    }
+    let rest = per_epoch % 3;
+    plain.next_episodes(rest).unwrap();
+    keyed.next_episodes(rest).unwrap();
+
+    // With the shards gone, the keyed stream goes on from memory for two
+    // more epochs (the next window was already being read, so let both
+    // streams take the one after it); the plain one needs the files.
+    for e in &m.shards {
+        std::fs::remove_file(shard_path(&dst, &e.key)).unwrap();
+    }
+    let mut ok = 0;
+    for _ in 0..2 * per_epoch {
+        keyed.next_episode().unwrap();
+        ok += 1;
+    }
+    assert_eq!(ok, 2 * per_epoch);
+    let failed = (0..2 * per_epoch).any(|_| plain.next_episode().is_err());
+    assert!(failed, "the plain stream reads the shards again");
+}

@@ -8,7 +8,7 @@ use rpf_model::{FeatureCache, RpfModel};
 
 use super::Progress;
 use crate::config::TrainConfig;
-use crate::data::{EpisodeStream, make_batch, progress_targets};
+use crate::data::{EpisodeStream, Episodes, make_batch_with, progress_targets};
 use crate::error::TrainError;
 use crate::metrics::StepRecord;
 use crate::validate::{host, pointer_lag, scalar};
@@ -26,13 +26,13 @@ pub(super) fn step(
     features: Option<&FeatureCache>,
 ) -> Result<(RpfModel, StepRecord), TrainError> {
     let t0 = Instant::now();
-    let mut records = stream.next_episodes(cfg.batch_size)?;
+    let Episodes { mut records, keys } = stream.next_episodes(cfg.batch_size)?;
     let step = progress.step + 1;
     if let Some(a) = &cfg.augment {
         crate::augment::augment(a, cfg.seed, step, &mut records);
     }
     let lr = cfg.optim.lr_at(step, cfg.steps);
-    let batch = make_batch(&records)?;
+    let batch = make_batch_with(&records, keys.as_deref())?;
     let tensors = match features {
         Some(f) => model.prepare_cached(&batch, f)?,
         None => model.prepare(&batch)?,
