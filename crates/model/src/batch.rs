@@ -187,6 +187,17 @@ impl MemoryBatch {
         self.height * self.width * 3
     }
 
+    /// A reference of `n` steps must have one and fit the memory length.
+    fn check_reference_len(&self, n: usize) -> Result<(), ModelError> {
+        if n == 0 || n > self.memory_len {
+            return err(format!(
+                "reference of {n} steps does not fit memory length {}",
+                self.memory_len
+            ));
+        }
+        Ok(())
+    }
+
     /// Add a reference of `poses.len()` steps (at most `memory_len`);
     /// `images` holds as many HWC images. Returns its index.
     pub fn push_reference(
@@ -196,12 +207,7 @@ impl MemoryBatch {
     ) -> Result<usize, ModelError> {
         let n = poses.len();
         let il = self.image_len();
-        if n == 0 || n > self.memory_len {
-            return err(format!(
-                "reference of {n} steps does not fit memory length {}",
-                self.memory_len
-            ));
-        }
+        self.check_reference_len(n)?;
         if images.len() != n * il {
             return err(format!(
                 "reference of {n} steps has {} image bytes, expected {}",
@@ -226,12 +232,7 @@ impl MemoryBatch {
         poses: &[[f32; 3]],
     ) -> Result<usize, ModelError> {
         let n = poses.len();
-        if n == 0 || n > self.memory_len {
-            return err(format!(
-                "reference of {n} steps does not fit memory length {}",
-                self.memory_len
-            ));
-        }
+        self.check_reference_len(n)?;
         if keys.len() != n {
             return err(format!(
                 "reference of {n} steps has {} image keys",
