@@ -29,7 +29,8 @@
 //! its feature cache is indexed by. Its stream ([`EpisodeStream::keyed`])
 //! reads each shard once (hash checked, decoded), replaces every image by
 //! its key ([`ImageKeys`]) and keeps the shard so in memory for the rest of
-//! the run, about 3 KB an episode instead of 0.3 MB: later epochs neither
+//! the run, 32 bytes an image instead of its pixels (12 KB at 64x64, 70
+//! images in an episode of J = 30, T = 40): later epochs neither
 //! read, decompress nor hash again, and the batches are the same ones.
 
 use std::collections::HashMap;
