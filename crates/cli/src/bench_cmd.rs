@@ -29,7 +29,7 @@ enum BenchCommand {
         /// Houses to average over (train split, indices 0..houses).
         #[arg(long, default_value_t = 3)]
         houses: u32,
-        /// House style (textured, painted, open, flat, furnished).
+        /// House style (textured, painted, open, flat, furnished, varied).
         #[arg(long, default_value = "textured")]
         style: rpf_scenes::house::HouseStyle,
         /// Seconds of rendering per house and resolution.

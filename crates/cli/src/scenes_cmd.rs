@@ -31,9 +31,10 @@ enum ScenesCommand {
         #[arg(long, default_value = "standard", value_parser = parse_size)]
         size: house::HouseSize,
         /// Style: textured, painted (flat neutral paint, halls, narrow doors),
-        /// open (open-plan flats in cool flat colours) or furnished (painted,
+        /// open (open-plan flats in cool flat colours), furnished (painted,
         /// with real furniture models of the catalog `make furniture`
-        /// installs; RPF_FURNITURE names another).
+        /// installs; RPF_FURNITURE names another) or varied (painted
+        /// layouts in colours and light drawn from the whole range).
         #[arg(long, default_value = "textured")]
         style: house::HouseStyle,
         /// Root directory of generated scenes.

@@ -224,7 +224,7 @@ fn every_style_is_deterministic_flat_lit_and_named_for_itself() {
         assert_eq!(house::parse_house_id(id), parsed, "{id}");
     }
     let textured = house::generate_house(Split::Val, 1).unwrap();
-    for style in [HouseStyle::Painted, HouseStyle::Open] {
+    for style in [HouseStyle::Painted, HouseStyle::Open, HouseStyle::Varied] {
         let files =
             house::generate_house_styled(Split::Val, 1, HouseSize::Standard, style).unwrap();
         let again =
@@ -257,6 +257,60 @@ fn every_style_is_deterministic_flat_lit_and_named_for_itself() {
             .unwrap();
         assert_eq!(again.content_hash(), files.content_hash());
     }
+}
+
+#[test]
+fn varied_houses_paint_in_colours_the_painted_style_never_draws() {
+    use house::{HouseSize, HouseStyle};
+    // (max - min) of each channel's share and the darkest floor, over the
+    // walls and floors of six houses of a style.
+    let survey = |style: HouseStyle| {
+        let (mut sat, mut dark_floor) = (Vec::new(), f32::MAX);
+        let mut ambient = Vec::new();
+        for i in 0..6 {
+            let files =
+                house::generate_house_styled(Split::Val, i, HouseSize::Standard, style).unwrap();
+            let scene = format::load_from(&files).unwrap();
+            ambient.push(scene.meta.lighting.ambient);
+            for m in &scene.materials {
+                let [r, g, b] = m.diffuse;
+                let (hi, lo) = (r.max(g).max(b), r.min(g).min(b));
+                if m.name.starts_with("wall_") {
+                    sat.push(if hi > 0.0 { (hi - lo) / hi } else { 0.0 });
+                }
+                if m.name.starts_with("floor_") {
+                    dark_floor = dark_floor.min(hi);
+                }
+            }
+        }
+        let max_sat = sat.iter().cloned().fold(0.0f32, f32::max);
+        (max_sat, dark_floor, ambient)
+    };
+    let (painted_sat, painted_floor, painted_light) = survey(HouseStyle::Painted);
+    let (varied_sat, varied_floor, varied_light) = survey(HouseStyle::Varied);
+    // Painted walls are warm whites and pale pastels (saturation <= 0.22);
+    // varied ones reach strong colours, and floors near black.
+    assert!(painted_sat <= 0.23, "painted wall saturation {painted_sat}");
+    assert!(varied_sat > 0.35, "varied wall saturation {varied_sat}");
+    assert!(
+        varied_floor < painted_floor.min(0.3),
+        "{varied_floor} vs {painted_floor}"
+    );
+    assert!(painted_light.iter().all(|a| (0.2..=0.5).contains(a)));
+    assert!(varied_light.iter().all(|a| (0.1..=0.6).contains(a)));
+    // The painted style's layouts: halls, narrow doors, dense furniture, and
+    // no textures; the sidecar names the style.
+    let files =
+        house::generate_house_styled(Split::Train, 2, HouseSize::Standard, HouseStyle::Varied)
+            .unwrap();
+    let scene = format::load_from(&files).unwrap();
+    assert_eq!(scene.meta.id, "train-varied-0002");
+    assert_eq!(
+        house::parse_house_id("train-varied-0002"),
+        Some((Split::Train, 2, HouseSize::Standard, HouseStyle::Varied))
+    );
+    assert!(scene.textures.is_empty());
+    assert_eq!("varied".parse::<HouseStyle>().unwrap(), HouseStyle::Varied);
 }
 
 #[test]

@@ -165,17 +165,24 @@ pub enum HouseStyle {
     /// mean colour ([`crate::format::with_mean_colours`]): what is left of
     /// a textured house when its texture is taken away.
     Flat,
+    /// The painted style's layouts and furniture in colours drawn from
+    /// the whole range (any hue, greyish to saturated, pale to deep; dark
+    /// and coloured floors, accent walls, tinted ceilings) under a wider
+    /// range of light: appearance randomised, so that a model cannot tie
+    /// a place to one family of palettes.
+    Varied,
 }
 
 impl HouseStyle {
     /// Every style, in the order of their seed ranges (flat houses share
     /// the textured houses' seeds).
-    pub const ALL: [HouseStyle; 5] = [
+    pub const ALL: [HouseStyle; 6] = [
         HouseStyle::Textured,
         HouseStyle::Painted,
         HouseStyle::Open,
         HouseStyle::Flat,
         HouseStyle::Furnished,
+        HouseStyle::Varied,
     ];
 
     /// Is this the default style?
@@ -191,6 +198,7 @@ impl HouseStyle {
             HouseStyle::Open => "open",
             HouseStyle::Flat => "flat",
             HouseStyle::Furnished => "furnished",
+            HouseStyle::Varied => "varied",
         }
     }
 }
@@ -203,7 +211,7 @@ impl std::str::FromStr for HouseStyle {
             .find(|h| h.as_str() == s)
             .ok_or_else(|| {
                 format!(
-                    "unknown house style {s:?} (expected textured, painted, open, flat or furnished)"
+                    "unknown house style {s:?} (expected textured, painted, open, flat, furnished or varied)"
                 )
             })
     }

@@ -57,7 +57,7 @@ pub const CHECKED_VARIANTS: [f64; 7] = [0.0, 0.1, 0.3, 0.5, 0.7, 0.9, 1.0];
 /// and styles come from disjoint ranges: standard textured train, val,
 /// test, other houses use k * 2^32 + index for k = 0, 1, 2, 3; large houses
 /// k = 4, 5, 6, 7; painted houses add 8 to k, open ones 16, furnished ones
-/// 24. Flat houses
+/// 24, varied ones 32. Flat houses
 /// are the textured houses of the same seeds, their textures replaced by
 /// mean colours.
 pub fn house_seed(split: Split, index: u32) -> u64 {
@@ -82,6 +82,7 @@ pub fn house_seed_styled(split: Split, index: u32, size: HouseSize, style: House
             HouseStyle::Painted => 8,
             HouseStyle::Open => 16,
             HouseStyle::Furnished => 24,
+            HouseStyle::Varied => 32,
         };
     (base << 32) | u64::from(index)
 }
@@ -403,7 +404,7 @@ fn assemble(
     decor::pictures_and_windows(&mut b, &mut tex, &pal, layout, &items, flat, rng);
     let mut meta = sidecar(house, layout, removable);
     if flat {
-        meta.lighting = paint::lighting(rng);
+        meta.lighting = paint::lighting(rng, house.look);
     }
     scene_files(house.id, &meta, &b, tex)
 }

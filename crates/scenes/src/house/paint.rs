@@ -1,5 +1,5 @@
 //! The flat-painted house styles ([`HouseStyle::Painted`],
-//! [`HouseStyle::Open`]): every surface one colour, as in the exports of
+//! [`HouseStyle::Open`], [`HouseStyle::Varied`]): every surface one colour, as in the exports of
 //! home-design applications, so that shape and shading, not texture, tell
 //! places apart. Room surfaces, furniture materials without textures,
 //! skirting boards, and each house's light.
@@ -36,8 +36,9 @@ pub(super) fn spec(style: HouseStyle) -> StyleSpec {
             area: (11.0, 22.0),
             extra_furniture: 0,
         },
-        // Furnished houses are painted ones but for their furniture.
-        HouseStyle::Painted | HouseStyle::Furnished => StyleSpec {
+        // Furnished houses are painted ones but for their furniture, varied
+        // ones but for their colours and light.
+        HouseStyle::Painted | HouseStyle::Furnished | HouseStyle::Varied => StyleSpec {
             layout: LayoutStyle {
                 min_side: 2.2,
                 cut: (0.3, 0.7),
@@ -73,12 +74,27 @@ fn r3(v: f64) -> f64 {
 
 /// The light of a flat-painted house: ambient 0.2-0.5, ambient + diffuse
 /// 0.85-1.0, from a random compass direction 25-80 degrees above the
-/// horizon.
-pub(super) fn lighting(rng: &mut Stream) -> Lighting {
-    let ambient = rng.range(0.2, 0.5);
-    let total = rng.range(0.85, 1.0);
+/// horizon; in a varied house ambient 0.1-0.6, ambient + diffuse 0.65-1.0,
+/// 15-85 degrees above the horizon.
+pub(super) fn lighting(rng: &mut Stream, style: HouseStyle) -> Lighting {
+    let varied = style == HouseStyle::Varied;
+    let ambient = if varied {
+        rng.range(0.1, 0.6)
+    } else {
+        rng.range(0.2, 0.5)
+    };
+    let total = if varied {
+        rng.range(0.65, 1.0)
+    } else {
+        rng.range(0.85, 1.0)
+    };
     let azimuth = rng.range(0.0, std::f64::consts::TAU);
-    let elevation = rng.range(25.0, 80.0).to_radians();
+    let elevation = if varied {
+        rng.range(15.0, 85.0)
+    } else {
+        rng.range(25.0, 80.0)
+    }
+    .to_radians();
     let (c, s) = (elevation.cos(), elevation.sin());
     Lighting {
         ambient: r3(ambient),
@@ -99,6 +115,8 @@ fn wall_colour(rng: &mut Stream, style: HouseStyle) -> [f32; 3] {
             rng.range(0.02, 0.16),
             rng.range(0.74, 0.96),
         ),
+        // Any hue, greyish to strong, pale to deep.
+        HouseStyle::Varied => hsv(rng.uniform(), rng.range(0.0, 0.5), rng.range(0.42, 0.97)),
         // Cool whites and greys.
         _ => hsv(
             rng.range(0.52, 0.66),
@@ -124,6 +142,13 @@ fn floor_colour(rng: &mut Stream, style: HouseStyle) -> [f32; 3] {
             rng.range(0.6, 0.9),
         ),
         (HouseStyle::Painted, _) => hsv(rng.uniform(), rng.range(0.0, 0.08), rng.range(0.5, 0.85)),
+        // Wood of any depth, or any colour from near black to pale.
+        (HouseStyle::Varied, 0) => hsv(
+            rng.range(0.03, 0.12),
+            rng.range(0.2, 0.7),
+            rng.range(0.15, 0.85),
+        ),
+        (HouseStyle::Varied, _) => hsv(rng.uniform(), rng.range(0.0, 0.6), rng.range(0.1, 0.9)),
         // Dark wood and dark concrete.
         (_, 0) => hsv(
             rng.range(0.04, 0.09),
@@ -146,7 +171,8 @@ fn floor_colour(rng: &mut Stream, style: HouseStyle) -> [f32; 3] {
 
 /// Every room's floor, wall and ceiling colours: in a painted house most
 /// rooms share the house's floor; in an open one, half the rooms paint one
-/// wall in an accent colour. Skirting and door frames in one trim colour.
+/// wall in an accent colour, in a varied one 0.4 of them (and its ceilings
+/// may be tinted). Skirting and door frames in one trim colour.
 pub(super) fn room_surfaces(
     b: &mut ObjBuilder,
     layout: &Layout,
@@ -160,6 +186,7 @@ pub(super) fn room_surfaces(
             rng.range(0.3, 0.55),
             rng.range(0.35, 0.65),
         ),
+        HouseStyle::Varied => hsv(rng.uniform(), rng.range(0.0, 0.5), rng.range(0.15, 0.97)),
         _ => hsv(
             rng.range(0.0, 1.0),
             rng.range(0.0, 0.04),
@@ -183,13 +210,23 @@ pub(super) fn room_surfaces(
         s.floor.push(plain(b, &format!("floor_{i}"), floor));
         s.wall
             .push(plain(b, &format!("wall_{i}"), wall_colour(rng, style)));
-        s.ceiling.push(plain(
-            b,
-            &format!("ceiling_{i}"),
-            hsv(rng.uniform(), rng.range(0.0, 0.04), rng.range(0.9, 0.98)),
-        ));
-        let accent = (style == HouseStyle::Open && rng.bernoulli(0.5)).then(|| {
-            let c = hsv(rng.uniform(), rng.range(0.3, 0.6), rng.range(0.45, 0.8));
+        let ceiling = if style == HouseStyle::Varied {
+            hsv(rng.uniform(), rng.range(0.0, 0.25), rng.range(0.6, 0.98))
+        } else {
+            hsv(rng.uniform(), rng.range(0.0, 0.04), rng.range(0.9, 0.98))
+        };
+        s.ceiling.push(plain(b, &format!("ceiling_{i}"), ceiling));
+        let accent = match style {
+            HouseStyle::Open => rng.bernoulli(0.5),
+            HouseStyle::Varied => rng.bernoulli(0.4),
+            _ => false,
+        };
+        let accent = accent.then(|| {
+            let c = if style == HouseStyle::Varied {
+                hsv(rng.uniform(), rng.range(0.2, 0.9), rng.range(0.2, 0.9))
+            } else {
+                hsv(rng.uniform(), rng.range(0.3, 0.6), rng.range(0.45, 0.8))
+            };
             (rng.index(4), plain(b, &format!("accent_{i}"), c))
         });
         s.accent.push(accent);
@@ -198,8 +235,11 @@ pub(super) fn room_surfaces(
 }
 
 /// The materials that furniture draws from, all plain: wood tones, muted
-/// fabrics, whites and greys.
+/// fabrics, whites and greys (in a varied house: [`varied_palette`]).
 pub(super) fn palette(b: &mut ObjBuilder, style: HouseStyle, rng: &mut Stream) -> Palette {
+    if style == HouseStyle::Varied {
+        return varied_palette(b, rng);
+    }
     let open = style == HouseStyle::Open;
     let woods = (0..3)
         .map(|i| {
@@ -270,6 +310,72 @@ pub(super) fn palette(b: &mut ObjBuilder, style: HouseStyle, rng: &mut Stream) -
             "counter_top",
             hsv(rng.uniform(), 0.04, rng.range(0.4, 0.92)),
         ),
+    }
+}
+
+/// The furniture materials of a varied house, all plain: woods of any
+/// depth, fabrics, rugs and plain finishes of any colour, greyish to
+/// saturated, and metal, screens and paper of varied tone.
+fn varied_palette(b: &mut ObjBuilder, rng: &mut Stream) -> Palette {
+    let any = |rng: &mut Stream, sat: (f64, f64), val: (f64, f64)| {
+        hsv(
+            rng.uniform(),
+            rng.range(sat.0, sat.1),
+            rng.range(val.0, val.1),
+        )
+    };
+    let named = |b: &mut ObjBuilder, rng: &mut Stream, name: &str, n: usize, sat, val| {
+        (0..n)
+            .map(|i| {
+                let c = any(rng, sat, val);
+                plain(b, &format!("{name}_{i}"), c)
+            })
+            .collect::<Vec<_>>()
+    };
+    let woods = (0..3)
+        .map(|i| {
+            let c = hsv(
+                rng.range(0.02, 0.13),
+                rng.range(0.15, 0.75),
+                rng.range(0.12, 0.88),
+            );
+            plain(b, &format!("wood_{i}"), c)
+        })
+        .collect();
+    let fabrics = named(b, rng, "fabric", 4, (0.0, 0.85), (0.12, 0.92));
+    let rug = named(b, rng, "rug", 2, (0.0, 0.85), (0.15, 0.9));
+    let plain_mats = named(b, rng, "plain", 3, (0.0, 0.6), (0.1, 0.97));
+    let leaf = (0..2)
+        .map(|i| {
+            let c = hsv(
+                rng.range(0.18, 0.42),
+                rng.range(0.3, 0.85),
+                rng.range(0.2, 0.65),
+            );
+            plain(b, &format!("leaf_{i}"), c)
+        })
+        .collect();
+    let pot = named(b, rng, "pot", 2, (0.0, 0.7), (0.2, 0.92));
+    let book = named(b, rng, "book", 6, (0.1, 0.9), (0.2, 0.9));
+    let grey = |rng: &mut Stream, val: (f64, f64)| any(rng, (0.0, 0.1), val);
+    let dark = grey(rng, (0.05, 0.25));
+    let metal = grey(rng, (0.45, 0.85));
+    let screen = grey(rng, (0.02, 0.12));
+    let paper = grey(rng, (0.8, 0.96));
+    let counter = grey(rng, (0.15, 0.95));
+    Palette {
+        woods,
+        fabrics,
+        plain: plain_mats,
+        dark: plain(b, "dark", dark),
+        metal: plain(b, "metal", metal),
+        screen: plain(b, "screen", screen),
+        leaf,
+        pot,
+        book,
+        paper: plain(b, "paper", paper),
+        rug,
+        counter_top: plain(b, "counter_top", counter),
     }
 }
 
