@@ -40,8 +40,8 @@ quick-eval: build
 	$(MAKE) eval SUITES="$(BASE_SUITES)" RUNS=$(QUICK) RESULTS=$(QUICK)/results
 	$(MAKE) report trajectories RESULTS=$(QUICK)/results TRAJ_RUN=$(QUICK) REPORT_MODELS=quick=$(QUICK)/model
 
-# The reported policy from nothing (configs/recipe/rpf.toml: about 2.5 h on
-# 2 cores) and its twin without visual memory, then every suite with both
+# The reported policy from nothing (configs/recipe/rpf.toml: 1 h 51 min on
+# 2 cores, measured in one go) and its twin without visual memory, then every suite with both
 # and the baselines, the report and the trajectory pictures in results/.
 reproduce: build
 	$(RPF) recipe --config configs/recipe/rpf.toml --out runs/rpf
