@@ -40,7 +40,7 @@ quick-eval: build
 	$(MAKE) eval SUITES="$(BASE_SUITES)" RUNS=$(QUICK) RESULTS=$(QUICK)/results
 	$(MAKE) report trajectories RESULTS=$(QUICK)/results TRAJ_RUN=$(QUICK) REPORT_MODELS=quick=$(QUICK)/model
 
-# The reported policy from nothing (configs/recipe/rpf.toml: 1 h 51 min on
+# The reported policy from nothing (configs/recipe/rpf.toml: 1 h 47 min on
 # 2 cores, measured in one go) and its twin without visual memory, then every suite with both
 # and the baselines, the report and the trajectory pictures in results/.
 reproduce: build
@@ -68,8 +68,9 @@ furniture: build
 SUITES ?= base-follow base-home noise-follow noise-home obstacle-follow length-follow world-change open-follow open-home flat-follow flat-home
 BASELINES ?= open-loop servoing reconstruct expert
 # The runs whose model/ is evaluated: by default the committed models of
-# the reported policy and its twin without visual memory.
-RUNS ?= results/runs/wide-long-rpf results/runs/wide-long-nvm
+# the reported policy (the recipe's, from nothing), the experiments'
+# chain's and its twin without visual memory.
+RUNS ?= results/runs/rpf-recipe results/runs/wide-long-rpf results/runs/wide-long-nvm
 RESULTS ?= results
 
 eval: eval-baselines eval-rpf
@@ -92,9 +93,10 @@ eval-rpf: build
 # The trained models the report shows, as LABEL=DIR (each its column,
 # beside the baselines and the expert); empty: every result, checkpoints
 # told apart by their weights' hash.
-REPORT_MODELS ?= wide-long-rpf=results/runs/wide-long-rpf/model \
+REPORT_MODELS ?= recipe=results/runs/rpf-recipe/model \
+	wide-long-rpf=results/runs/wide-long-rpf/model \
 	wide-long-nvm=results/runs/wide-long-nvm/model \
-	recipe=results/runs/rpf/model \
+	recipe-16-rounds=results/runs/rpf/model \
 	lengths=results/runs/rpf-lengths/model \
 	homes-furnished=results/runs/homes-furnished/dagger-round-1/model \
 	homes-soup=results/runs/homes-soup/model
@@ -107,7 +109,7 @@ TRAJ_EPISODES ?= base-follow:3 base-follow:17 base-home:3 base-home:17
 TRAJ_PNGS := $(foreach e,$(TRAJ_EPISODES),$(RESULTS)/trajectories/$(subst :,-,$(e)).png)
 trajectories: $(TRAJ_PNGS)
 
-TRAJ_RUN ?= results/runs/wide-long-rpf
+TRAJ_RUN ?= results/runs/rpf-recipe
 $(TRAJ_RUN)/model/model.json:
 	@echo "$(TRAJ_RUN) has no trained model yet: train it first (make quick or make reproduce)"; exit 1
 
