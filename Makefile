@@ -99,7 +99,8 @@ REPORT_MODELS ?= recipe=results/runs/rpf-recipe/model \
 	recipe-16-rounds=results/runs/rpf/model \
 	lengths=results/runs/rpf-lengths/model \
 	homes-furnished=results/runs/homes-furnished/dagger-round-1/model \
-	homes-soup=results/runs/homes-soup/model
+	homes-soup=results/runs/homes-soup/model \
+	homes-varied=results/runs/homes-varied/model
 report: build
 	$(RPF) eval report --results $(RESULTS) --out $(RESULTS)/report $(foreach m,$(REPORT_MODELS),--model $(m))
 
