@@ -130,7 +130,7 @@ $(RESULTS)/trajectories/%.png: $(TRAJ_RUN)/model/model.json | build
 # The same pictures in the held-out house style (`open`) with the homes
 # model (trained on textured, painted and furnished houses).
 HOMES_TRAJ_EPISODES ?= open-follow:3 open-follow:17 open-home:3 open-home:17
-HOMES_TRAJ_RUN ?= results/runs/homes-soup
+HOMES_TRAJ_RUN ?= results/runs/homes-varied
 trajectories-homes: $(foreach e,$(HOMES_TRAJ_EPISODES),$(RESULTS)/trajectories/homes/$(subst :,-,$(e)).png)
 
 $(RESULTS)/trajectories/homes/%.png: $(HOMES_TRAJ_RUN)/model/model.json | build
