@@ -68,9 +68,9 @@ furniture: build
 SUITES ?= base-follow base-home noise-follow noise-home obstacle-follow length-follow world-change open-follow open-home flat-follow flat-home
 BASELINES ?= open-loop servoing reconstruct expert
 # The runs whose model/ is evaluated: by default the committed models of
-# the reported policy (the recipe's, from nothing), the experiments'
-# chain's and its twin without visual memory.
-RUNS ?= results/runs/rpf-recipe results/runs/wide-long-rpf results/runs/wide-long-nvm
+# the reported policy (the recipe's, from nothing) and its twin without
+# visual memory by the same recipe, the experiments' chain's and its twin.
+RUNS ?= results/runs/rpf-recipe results/runs/rpf-recipe-nvm results/runs/wide-long-rpf results/runs/wide-long-nvm
 RESULTS ?= results
 
 eval: eval-baselines eval-rpf
@@ -94,6 +94,7 @@ eval-rpf: build
 # beside the baselines and the expert); empty: every result, checkpoints
 # told apart by their weights' hash.
 REPORT_MODELS ?= recipe=results/runs/rpf-recipe/model \
+	recipe-nvm=results/runs/rpf-recipe-nvm/model \
 	wide-long-rpf=results/runs/wide-long-rpf/model \
 	wide-long-nvm=results/runs/wide-long-nvm/model \
 	recipe-16-rounds=results/runs/rpf/model \
