@@ -102,7 +102,8 @@ REPORT_MODELS ?= recipe=results/runs/rpf-recipe/model \
 	homes-furnished=results/runs/homes-furnished/dagger-round-1/model \
 	homes-soup=results/runs/homes-soup/model \
 	homes-varied=results/runs/homes-varied/model \
-	homes-varied-more=results/runs/homes-varied-more/model
+	homes-varied-more=results/runs/homes-varied-more/model \
+	homes-wider-soup=results/runs/homes-wider-soup/model
 report: build
 	$(RPF) eval report --results $(RESULTS) --out $(RESULTS)/report $(foreach m,$(REPORT_MODELS),--model $(m))
 
@@ -132,7 +133,7 @@ $(RESULTS)/trajectories/%.png: $(TRAJ_RUN)/model/model.json | build
 # The same pictures in the held-out house style (`open`) with the homes
 # model (trained on textured, painted and furnished houses).
 HOMES_TRAJ_EPISODES ?= open-follow:3 open-follow:17 open-home:3 open-home:17
-HOMES_TRAJ_RUN ?= results/runs/homes-varied-more
+HOMES_TRAJ_RUN ?= results/runs/homes-wider-soup
 trajectories-homes: $(foreach e,$(HOMES_TRAJ_EPISODES),$(RESULTS)/trajectories/homes/$(subst :,-,$(e)).png)
 
 $(RESULTS)/trajectories/homes/%.png: $(HOMES_TRAJ_RUN)/model/model.json | build
