@@ -103,7 +103,8 @@ REPORT_MODELS ?= recipe=results/runs/rpf-recipe/model \
 	homes-soup=results/runs/homes-soup/model \
 	homes-varied=results/runs/homes-varied/model \
 	homes-varied-more=results/runs/homes-varied-more/model \
-	homes-wider-soup=results/runs/homes-wider-soup/model
+	homes-wider-soup=results/runs/homes-wider-soup/model \
+	homes-nvm-wider-soup=results/runs/homes-nvm-wider-soup/model
 report: build
 	$(RPF) eval report --results $(RESULTS) --out $(RESULTS)/report $(foreach m,$(REPORT_MODELS),--model $(m))
 
