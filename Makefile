@@ -104,6 +104,7 @@ REPORT_MODELS ?= recipe=results/runs/rpf-recipe/model \
 	homes-varied=results/runs/homes-varied/model \
 	homes-varied-more=results/runs/homes-varied-more/model \
 	homes-wider-soup=results/runs/homes-wider-soup/model \
+	homes-wider-more-soup=results/runs/homes-wider-more-soup/model \
 	homes-nvm-wider-soup=results/runs/homes-nvm-wider-soup/model
 report: build
 	$(RPF) eval report --results $(RESULTS) --out $(RESULTS)/report $(foreach m,$(REPORT_MODELS),--model $(m))
@@ -134,7 +135,7 @@ $(RESULTS)/trajectories/%.png: $(TRAJ_RUN)/model/model.json | build
 # The same pictures in the held-out house style (`open`) with the homes
 # model (trained on textured, painted and furnished houses).
 HOMES_TRAJ_EPISODES ?= open-follow:3 open-follow:17 open-home:3 open-home:17
-HOMES_TRAJ_RUN ?= results/runs/homes-wider-soup
+HOMES_TRAJ_RUN ?= results/runs/homes-wider-more-soup
 trajectories-homes: $(foreach e,$(HOMES_TRAJ_EPISODES),$(RESULTS)/trajectories/homes/$(subst :,-,$(e)).png)
 
 $(RESULTS)/trajectories/homes/%.png: $(HOMES_TRAJ_RUN)/model/model.json | build
