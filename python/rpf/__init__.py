@@ -44,6 +44,18 @@ __all__ = [
 ACTIONS = ("stay", "left", "right", "forward")
 
 
+def _scene_dir(scene, manifest, house, scenes_root):
+    """The scene directory an environment's episodes are sampled in (None
+    for a manifest's episodes): ``scene`` as given, or generated house
+    ``house`` under ``scenes_root`` (made there if absent). Exactly one of
+    the three sources must be given."""
+    if sum(x is not None for x in (scene, manifest, house)) != 1:
+        raise ValueError("give exactly one of scene=, house= and manifest=")
+    if house is not None:
+        return str(_core.generated_house(house, Path(scenes_root)))
+    return scene
+
+
 class PathFollowEnv(gym.Env):
     """Follow (or walk back) a path shown once, with noisy motors.
 
@@ -98,10 +110,7 @@ class PathFollowEnv(gym.Env):
         render_mode: Optional[str] = None,
         memory: str = "observation",
     ) -> None:
-        if sum(x is not None for x in (scene, manifest, house)) != 1:
-            raise ValueError("give exactly one of scene=, house= and manifest=")
-        if house is not None:
-            scene = str(_core.generated_house(house, Path(scenes_root)))
+        scene = _scene_dir(scene, manifest, house, scenes_root)
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode {render_mode!r} (expected None or 'rgb_array')")
         if manifest is not None:
@@ -230,10 +239,7 @@ class VectorEnv(gym.vector.VectorEnv):
         threads: Optional[int] = None,
         memory: str = "observation",
     ) -> None:
-        if sum(x is not None for x in (scene, manifest, house)) != 1:
-            raise ValueError("give exactly one of scene=, house= and manifest=")
-        if house is not None:
-            scene = str(_core.generated_house(house, Path(scenes_root)))
+        scene = _scene_dir(scene, manifest, house, scenes_root)
         if manifest is not None:
             self._core = _core.VecEnv.from_manifest(
                 n, str(manifest), str(scenes_root), threads, memory
