@@ -34,6 +34,20 @@ pub enum DatagenError {
         /// What failed.
         message: String,
     },
+    /// Houses whose episodes could not be made (each with its first
+    /// failure); the other houses' shards were made and kept.
+    #[error(
+        "{} house(s) could not make their episodes (the other houses' shards were made and kept; the manifest was not written): {}. Leave them out of the config's `houses` list: {}",
+        failures.len(),
+        failures.iter().map(HouseFailure::to_string).collect::<Vec<_>>().join("; "),
+        path.display()
+    )]
+    Houses {
+        /// Every failing house, in the config's order.
+        failures: Vec<HouseFailure>,
+        /// The manifest that was not written.
+        path: PathBuf,
+    },
     /// A house changed on disk while its shards were being made.
     #[error(
         "scene {id} changed on disk while the dataset was being made (content hash {found}, planned with {expected}): {}",
@@ -55,4 +69,30 @@ pub enum DatagenError {
     /// A scene could not be loaded.
     #[error(transparent)]
     Scene(#[from] rpf_scenes::SceneError),
+}
+
+/// One house of a dataset whose episodes could not be made.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HouseFailure {
+    /// The house's index in its split (what a config's `houses` lists).
+    pub index: u32,
+    /// The house's style.
+    pub style: String,
+    /// The house's scene directory.
+    pub scene_dir: PathBuf,
+    /// Its first failure.
+    pub error: String,
+}
+
+impl std::fmt::Display for HouseFailure {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "house {} ({}, {}): {}",
+            self.index,
+            self.style,
+            self.scene_dir.display(),
+            self.error
+        )
+    }
 }

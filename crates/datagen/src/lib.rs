@@ -11,4 +11,4 @@ pub mod rollout;
 pub mod run;
 pub mod stats;
 
-pub use error::DatagenError;
+pub use error::{DatagenError, HouseFailure};

@@ -12,7 +12,7 @@ use rpf_scenes::{Frame, house};
 use serde::Serialize;
 
 use crate::config::{ContentConfig, DatagenConfig};
-use crate::error::DatagenError;
+use crate::error::{DatagenError, HouseFailure};
 use crate::policy::Behaviour;
 use crate::rollout::{HouseWorlds, SamplerCache, make_episode};
 use rpf_shards::manifest::{
@@ -294,7 +294,10 @@ fn stale_files(dir: &Path, plans: &[ShardPlan]) -> Result<Vec<PathBuf>, DatagenE
     Ok(out)
 }
 
-/// Make a dataset (or the slice `opts.shards` of it).
+/// Make a dataset (or the slice `opts.shards` of it). A house whose
+/// episodes cannot be made fails the run with [`DatagenError::Houses`],
+/// naming every such house, once the other houses' shards are made (the
+/// manifest is then not written).
 pub fn run(
     cfg: &DatagenConfig,
     behaviour: &Behaviour<'_>,
@@ -343,21 +346,45 @@ pub fn run(
             None => todo.entry(p.house).or_default().push(p),
         }
     }
+    // A house that cannot make its episodes (one that holds too few paths
+    // of J actions, say) does not stop the others: their shards are made
+    // and kept, and every such house is named at the end in one error.
+    let mut failed: Vec<HouseFailure> = Vec::new();
     for (h, shards) in todo {
         let scene_dir = cfg.house_dir(h);
         let scene = rpf_scenes::load_scene(&scene_dir)?;
         let rs = cfg.episodes.exec_rs.clone();
         let worlds = HouseWorlds::new(scene, &rs);
-        let built: Vec<ShardEntry> = shards
+        let built: Result<Vec<ShardEntry>, DatagenError> = shards
             .par_iter()
             .map(|p| build_shard(&worlds, cfg, behaviour, p, &dir, progress))
-            .collect::<Result<_, _>>()?;
+            .collect();
+        let built = match built {
+            Ok(b) => b,
+            Err(e @ DatagenError::Episode { .. }) => {
+                let (style, index) = cfg.house(h);
+                failed.push(HouseFailure {
+                    index,
+                    style: style.to_string(),
+                    scene_dir,
+                    error: e.to_string(),
+                });
+                continue;
+            }
+            Err(e) => return Err(e),
+        };
         for e in built {
             report.built.push(e.index);
             report.episodes += e.rows;
             report.bytes += e.bytes;
             entries.insert(e.index, e);
         }
+    }
+    if !failed.is_empty() {
+        return Err(DatagenError::Houses {
+            failures: failed,
+            path: opts.manifest_path(cfg),
+        });
     }
     report.built.sort_unstable();
     report.stale = stale_files(&dir, &plans)?;

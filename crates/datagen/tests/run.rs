@@ -3,7 +3,7 @@
 use std::fs;
 use std::path::{Path, PathBuf};
 
-use rpf_datagen::config::{DatagenConfig, Lengths, Noises};
+use rpf_datagen::config::{DatagenConfig, Houses, Lengths, Noises};
 use rpf_datagen::policy::Behaviour;
 use rpf_datagen::run::{self, RunOptions};
 use rpf_shards::manifest::{DatasetManifest, ShardStatus, shard_path};
@@ -627,4 +627,103 @@ fn a_stay_radius_makes_stay_the_only_good_action_near_the_goal() {
     fs::write(&path, toml::to_string(&bad).unwrap()).unwrap();
     let e = DatagenConfig::read(&path).unwrap_err().to_string();
     assert!(e.contains("stay_radius") && e.contains("bad.toml"), "{e}");
+}
+
+/// A scene whose floor is a corridor too narrow for the `far` bucket's
+/// clearance (0.40 m): a ring 0.6 m wide between the walls of a 4 x 4 m
+/// room and a solid block in its middle.
+fn write_corridor(dir: &Path, id: &str) {
+    use std::fmt::Write as _;
+    fs::create_dir_all(dir).unwrap();
+    let mut obj = String::from("mtllib corridor.mtl\n");
+    let mut base = 1;
+    let mut cuboid = |obj: &mut String, name: &str, mat: &str, a: [f32; 3], b: [f32; 3]| {
+        let _ = writeln!(obj, "o {name}\nusemtl {mat}");
+        for z in [a[2], b[2]] {
+            for (x, y) in [(a[0], a[1]), (b[0], a[1]), (b[0], b[1]), (a[0], b[1])] {
+                let _ = writeln!(obj, "v {x} {y} {z}");
+            }
+        }
+        for f in [
+            [0, 3, 2, 1],
+            [4, 5, 6, 7],
+            [0, 1, 5, 4],
+            [1, 2, 6, 5],
+            [2, 3, 7, 6],
+            [3, 0, 4, 7],
+        ] {
+            let _ = writeln!(
+                obj,
+                "f {} {} {} {}",
+                base + f[0],
+                base + f[1],
+                base + f[2],
+                base + f[3]
+            );
+        }
+        base += 8;
+    };
+    cuboid(
+        &mut obj,
+        "floor",
+        "floor",
+        [0.0, 0.0, -0.05],
+        [4.0, 4.0, 0.0],
+    );
+    cuboid(&mut obj, "wall_s", "wall", [0.0, 0.0, 0.0], [4.0, 0.1, 2.5]);
+    cuboid(&mut obj, "wall_n", "wall", [0.0, 3.9, 0.0], [4.0, 4.0, 2.5]);
+    cuboid(&mut obj, "wall_w", "wall", [0.0, 0.1, 0.0], [0.1, 3.9, 2.5]);
+    cuboid(&mut obj, "wall_e", "wall", [3.9, 0.1, 0.0], [4.0, 3.9, 2.5]);
+    cuboid(&mut obj, "core", "wall", [0.7, 0.7, 0.0], [3.3, 3.3, 2.5]);
+    fs::write(dir.join("corridor.obj"), obj).unwrap();
+    fs::write(
+        dir.join("corridor.mtl"),
+        "newmtl floor\nKd 0.6 0.5 0.4\nnewmtl wall\nKd 0.9 0.9 0.85\n",
+    )
+    .unwrap();
+    rpf_scenes::init::init(dir, None, Some(id), false).unwrap();
+}
+
+#[test]
+fn houses_that_cannot_make_episodes_are_all_named_and_the_others_kept() {
+    let t = tempfile::tempdir().unwrap();
+    let o = opts(t.path());
+    let cfg = tiny(t.path());
+    // House 1 is a corridor that holds no position 0.40 m from a wall.
+    let bad = cfg.house_dir(1);
+    write_corridor(&bad, "train-0001");
+    let e = run::run(&cfg, &expert(&cfg), &o, &|_| {}).unwrap_err();
+    match &e {
+        rpf_datagen::DatagenError::Houses { failures, path } => {
+            assert_eq!(failures.len(), 1, "{e}");
+            assert_eq!(failures[0].index, 1);
+            assert_eq!(failures[0].scene_dir, bad);
+            assert_eq!(path, &o.manifest_path(&cfg));
+        }
+        other => panic!("{other}"),
+    }
+    let text = e.to_string();
+    assert!(
+        text.contains("house 1 (textured") && text.contains("clearance") && text.contains("houses"),
+        "{text}"
+    );
+    // No manifest was written, but house 0's shard was made and kept: a
+    // config without house 1 finds it made.
+    assert!(!o.manifest_path(&cfg).exists());
+    let mut good = cfg.clone();
+    good.houses = Houses::List(vec![0]);
+    let report = make(&good, &o);
+    assert_eq!(report.skipped, vec![0]);
+    assert!(report.built.is_empty());
+    // Two bad houses are both named in one error.
+    let mut two = cfg.clone();
+    two.name = "tiny-two".into();
+    two.houses = Houses::List(vec![1, 2]);
+    write_corridor(&two.house_dir(1), "train-0002");
+    let e = run::run(&two, &expert(&two), &o, &|_| {}).unwrap_err();
+    let text = e.to_string();
+    assert!(
+        text.starts_with("2 house(s)") && text.contains("house 1 (") && text.contains("house 2 ("),
+        "{text}"
+    );
 }
