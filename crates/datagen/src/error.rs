@@ -39,7 +39,7 @@ pub enum DatagenError {
     #[error(
         "{} house(s) could not make their episodes (the other houses' shards were made and kept; the manifest was not written): {}. Leave them out of the config's `houses` list: {}",
         failures.len(),
-        failures.iter().map(HouseFailure::to_string).collect::<Vec<_>>().join("; "),
+        list_failures(failures),
         path.display()
     )]
     Houses {
@@ -71,6 +71,25 @@ pub enum DatagenError {
     Scene(#[from] rpf_scenes::SceneError),
 }
 
+/// The first [`LISTED_FAILURES`] failures, and how many more there are
+/// (a model that fails every episode fails every house).
+fn list_failures(failures: &[HouseFailure]) -> String {
+    let mut text = failures
+        .iter()
+        .take(LISTED_FAILURES)
+        .map(HouseFailure::to_string)
+        .collect::<Vec<_>>()
+        .join("; ");
+    if failures.len() > LISTED_FAILURES {
+        text += &format!("; and {} more", failures.len() - LISTED_FAILURES);
+    }
+    text
+}
+
+/// How many failing houses [`DatagenError::Houses`] names in its message
+/// (all of them are in its `failures`).
+pub const LISTED_FAILURES: usize = 12;
+
 /// One house of a dataset whose episodes could not be made.
 #[derive(Debug, Clone, PartialEq)]
 pub struct HouseFailure {
@@ -94,5 +113,39 @@ impl std::fmt::Display for HouseFailure {
             self.scene_dir.display(),
             self.error
         )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn failure(index: u32) -> HouseFailure {
+        HouseFailure {
+            index,
+            style: "painted".into(),
+            scene_dir: PathBuf::from(format!("scenes/train/train-{index:04}-painted")),
+            error: "no start 30 actions from the goal".into(),
+        }
+    }
+
+    #[test]
+    fn the_message_names_the_first_houses_and_counts_the_rest() {
+        let few = DatagenError::Houses {
+            failures: (0..3).map(failure).collect(),
+            path: PathBuf::from("manifests/datasets/d.json"),
+        }
+        .to_string();
+        assert!(few.starts_with("3 house(s)"), "{few}");
+        assert!(few.contains("house 2 (painted, scenes/train/train-0002-painted): no start"));
+        assert!(!few.contains("more") && few.ends_with("manifests/datasets/d.json"));
+        let many = DatagenError::Houses {
+            failures: (0..20).map(failure).collect(),
+            path: PathBuf::from("d.json"),
+        }
+        .to_string();
+        assert!(many.starts_with("20 house(s)"), "{many}");
+        assert!(many.contains("house 11 (") && !many.contains("house 12 ("));
+        assert!(many.contains("; and 8 more."), "{many}");
     }
 }
