@@ -633,48 +633,20 @@ fn a_stay_radius_makes_stay_the_only_good_action_near_the_goal() {
 /// clearance (0.40 m): a ring 0.6 m wide between the walls of a 4 x 4 m
 /// room and a solid block in its middle.
 fn write_corridor(dir: &Path, id: &str) {
-    use std::fmt::Write as _;
+    use rpf_scenes::testing::obj_box;
     fs::create_dir_all(dir).unwrap();
     let mut obj = String::from("mtllib corridor.mtl\n");
-    let mut base = 1;
-    let mut cuboid = |obj: &mut String, name: &str, mat: &str, a: [f32; 3], b: [f32; 3]| {
-        let _ = writeln!(obj, "o {name}\nusemtl {mat}");
-        for z in [a[2], b[2]] {
-            for (x, y) in [(a[0], a[1]), (b[0], a[1]), (b[0], b[1]), (a[0], b[1])] {
-                let _ = writeln!(obj, "v {x} {y} {z}");
-            }
-        }
-        for f in [
-            [0, 3, 2, 1],
-            [4, 5, 6, 7],
-            [0, 1, 5, 4],
-            [1, 2, 6, 5],
-            [2, 3, 7, 6],
-            [3, 0, 4, 7],
-        ] {
-            let _ = writeln!(
-                obj,
-                "f {} {} {} {}",
-                base + f[0],
-                base + f[1],
-                base + f[2],
-                base + f[3]
-            );
-        }
-        base += 8;
-    };
-    cuboid(
-        &mut obj,
-        "floor",
-        "floor",
-        [0.0, 0.0, -0.05],
-        [4.0, 4.0, 0.0],
-    );
-    cuboid(&mut obj, "wall_s", "wall", [0.0, 0.0, 0.0], [4.0, 0.1, 2.5]);
-    cuboid(&mut obj, "wall_n", "wall", [0.0, 3.9, 0.0], [4.0, 4.0, 2.5]);
-    cuboid(&mut obj, "wall_w", "wall", [0.0, 0.1, 0.0], [0.1, 3.9, 2.5]);
-    cuboid(&mut obj, "wall_e", "wall", [3.9, 0.1, 0.0], [4.0, 3.9, 2.5]);
-    cuboid(&mut obj, "core", "wall", [0.7, 0.7, 0.0], [3.3, 3.3, 2.5]);
+    let mut v = 1;
+    for (name, mat, a, b) in [
+        ("floor", "floor", [0.0, 0.0, -0.05], [4.0, 4.0, 0.0]),
+        ("wall_s", "wall", [0.0, 0.0, 0.0], [4.0, 0.1, 2.5]),
+        ("wall_n", "wall", [0.0, 3.9, 0.0], [4.0, 4.0, 2.5]),
+        ("wall_w", "wall", [0.0, 0.1, 0.0], [0.1, 3.9, 2.5]),
+        ("wall_e", "wall", [3.9, 0.1, 0.0], [4.0, 3.9, 2.5]),
+        ("core", "wall", [0.7, 0.7, 0.0], [3.3, 3.3, 2.5]),
+    ] {
+        v = obj_box(&mut obj, v, name, mat, a, b);
+    }
     fs::write(dir.join("corridor.obj"), obj).unwrap();
     fs::write(
         dir.join("corridor.mtl"),

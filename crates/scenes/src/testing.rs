@@ -768,6 +768,46 @@ pub const OPEN_HOUSE_FURNITURE: &[Block] = &[
     ("furniture_plant", "wood", [9.8, 3.0, 0.0], [10.2, 3.4, 1.2]),
 ];
 
+/// Append a closed box to OBJ text: object `name` of material `mat`, min
+/// corner `a` and max corner `b` (metres, z up), its eight vertices
+/// numbered from `first` (OBJ numbers vertices from 1); returns the number
+/// of the next vertex. Faces are outward, counter-clockwise seen from
+/// outside.
+pub fn obj_box(
+    obj: &mut String,
+    first: usize,
+    name: &str,
+    mat: &str,
+    a: [f32; 3],
+    b: [f32; 3],
+) -> usize {
+    use std::fmt::Write as _;
+    let _ = writeln!(obj, "o {name}\nusemtl {mat}");
+    for z in [a[2], b[2]] {
+        for (x, y) in [(a[0], a[1]), (b[0], a[1]), (b[0], b[1]), (a[0], b[1])] {
+            let _ = writeln!(obj, "v {x} {y} {z}");
+        }
+    }
+    for f in [
+        [0, 3, 2, 1],
+        [4, 5, 6, 7],
+        [0, 1, 5, 4],
+        [1, 2, 6, 5],
+        [2, 3, 7, 6],
+        [3, 0, 4, 7],
+    ] {
+        let _ = writeln!(
+            obj,
+            "f {} {} {} {}",
+            first + f[0],
+            first + f[1],
+            first + f[2],
+            first + f[3]
+        );
+    }
+    first + 8
+}
+
 /// OBJ and MTL text of a small house in the form real floor plans take when
 /// a home-design application exports them: walls extruded from the plan
 /// with door openings cut through them (the front door and the terrace
@@ -778,35 +818,8 @@ pub fn open_house_obj() -> (String, String) {
     use std::fmt::Write as _;
     let mut obj = String::from("# a floor plan export\nmtllib house.mtl\n");
     let mut base = 1usize;
-    let mut cuboid = |obj: &mut String, name: &str, mat: &str, a: [f32; 3], b: [f32; 3]| {
-        let _ = writeln!(obj, "o {name}\nusemtl {mat}");
-        for z in [a[2], b[2]] {
-            for (x, y) in [(a[0], a[1]), (b[0], a[1]), (b[0], b[1]), (a[0], b[1])] {
-                let _ = writeln!(obj, "v {x} {y} {z}");
-            }
-        }
-        // Outward faces, counter-clockwise seen from outside.
-        for f in [
-            [0, 3, 2, 1],
-            [4, 5, 6, 7],
-            [0, 1, 5, 4],
-            [1, 2, 6, 5],
-            [2, 3, 7, 6],
-            [3, 0, 4, 7],
-        ] {
-            let _ = writeln!(
-                obj,
-                "f {} {} {} {}",
-                base + f[0],
-                base + f[1],
-                base + f[2],
-                base + f[3]
-            );
-        }
-        base += 8;
-    };
     for &(name, mat, a, b) in OPEN_HOUSE_WALLS.iter().chain(OPEN_HOUSE_FURNITURE) {
-        cuboid(&mut obj, name, mat, a, b);
+        base = obj_box(&mut obj, base, name, mat, a, b);
     }
     for &(name, rects) in OPEN_HOUSE_FLOORS {
         let _ = writeln!(obj, "o {name}\nusemtl floor");
