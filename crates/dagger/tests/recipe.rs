@@ -119,9 +119,11 @@ fn recipe() -> RecipeConfig {
     RecipeConfig {
         train: f.train.clone(),
         data: f.data.clone(),
+        more_data: Vec::new(),
         // The tiny data has no validation split; its own episodes stand in.
         val_data: Some(f.data.clone()),
         rollouts: Some(f.rollouts.clone()),
+        more_rollouts: Vec::new(),
         start_phi: None,
         start_model: None,
         features: f.root.join("features"),
@@ -344,6 +346,96 @@ fn every_phase_kind_runs_and_a_run_stopped_in_every_phase_ends_as_an_uninterrupt
 }
 
 #[test]
+fn more_data_and_more_rollouts_join_the_expert_data_and_every_round() {
+    let f = fixture();
+    let dir = tempfile::tempdir().unwrap();
+    // Longer references in one house: another expert dataset and another
+    // roll-out config of each round.
+    let long = |name: &str, from: &Path| {
+        let text = std::fs::read_to_string(from)
+            .unwrap()
+            .replace("houses = 2", "houses = 1")
+            .replace("j = 10\nt = 14", "j = [12, 16]")
+            .replace("episodes_per_shard = 4", "episodes_per_shard = 2");
+        let text = text
+            .lines()
+            .map(|l| {
+                if l.starts_with("name = ") {
+                    format!("name = \"{name}\"")
+                } else {
+                    l.to_string()
+                }
+            })
+            .collect::<Vec<_>>()
+            .join("\n");
+        assert!(text.contains("j = [12, 16]") && text.contains("houses = 1"));
+        let path = dir.path().join(format!("{name}.toml"));
+        std::fs::write(&path, text).unwrap();
+        path
+    };
+    let mut cfg = recipe();
+    cfg.features = dir.path().join("features");
+    cfg.more_data = vec![long("tiny-long", &f.data)];
+    cfg.more_rollouts = vec![long("tiny-long-rollouts", &f.rollouts)];
+    cfg.phase = vec![
+        phase("full", PhaseKind::Train, 2, &[]),
+        phase("dagger", PhaseKind::Dagger, 1, &[0.5, 0.0]),
+    ];
+    let out = dir.path().join("out");
+    let report = run(
+        &cfg,
+        &config_path(dir.path()),
+        &RecipeOptions::default(),
+        &out,
+        &never(),
+        &mut |_| {},
+    )
+    .unwrap();
+    let data = report.data.as_ref().unwrap();
+    // 8 episodes of the tiny config and 2 long ones.
+    assert_eq!(data.episodes, 10);
+    assert_eq!(data.more.len(), 1);
+    let long_data = rpf_shards::DatasetManifest::read(&data.more[0]).unwrap();
+    assert_eq!(long_data.rows(), 2);
+    // The first phase trained on all of it.
+    let run0 = &report.phases[0].runs[0];
+    assert_eq!(run0.trained_on_episodes, 10);
+    // Each round rolled out both configs: 8 + 2 new episodes, named by
+    // config, phase and round.
+    assert_eq!(report.phases[1].new_episodes, 20);
+    for (k, part) in report.phases[1].runs.iter().enumerate() {
+        let r = k + 1;
+        let main = part.rollouts.as_ref().unwrap();
+        assert_eq!(main.episodes, 8);
+        assert_eq!(part.more_rollouts.len(), 1);
+        let more = &part.more_rollouts[0];
+        assert_eq!(more.episodes, 2);
+        assert!(
+            more.data
+                .ends_with(format!("tiny-long-rollouts-dagger-r{r}.json")),
+            "{}",
+            more.data.display()
+        );
+        assert_eq!(part.trained_on_episodes, 10 + 10 * r as u64);
+    }
+    // Two configs naming the same dataset are refused before anything is made.
+    let mut twice = cfg.clone();
+    twice.more_rollouts = vec![f.rollouts.clone()];
+    let refused = dir.path().join("refused");
+    let e = run(
+        &twice,
+        &config_path(dir.path()),
+        &RecipeOptions::default(),
+        &refused,
+        &never(),
+        &mut |_| {},
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("names of their own"), "{e}");
+    assert!(!refused.exists());
+}
+
+#[test]
 fn a_bad_recipe_is_refused_before_anything_is_made() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("out");
@@ -406,8 +498,10 @@ fn every_committed_recipe_passes_the_checks_made_before_anything_runs() {
         let root = |p: &mut PathBuf| *p = repo().join(&*p);
         root(&mut cfg.train);
         root(&mut cfg.data);
+        cfg.more_data.iter_mut().for_each(root);
         cfg.val_data.iter_mut().for_each(root);
         cfg.rollouts.iter_mut().for_each(root);
+        cfg.more_rollouts.iter_mut().for_each(root);
         cfg.start_phi.iter_mut().for_each(root);
         cfg.start_model.iter_mut().for_each(root);
         cfg.select.suites.iter_mut().for_each(root);

@@ -150,6 +150,12 @@ pub struct RecipeConfig {
     pub train: PathBuf,
     /// The expert data (datagen config): made first, the first phase's data.
     pub data: PathBuf,
+    /// More expert data (datagen configs), made after `data` and added to
+    /// it: houses of another size, longer references. Left out of the
+    /// serialised config when empty, so recipes written before it keep
+    /// their hashes.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub more_data: Vec<PathBuf>,
     /// The validation-loss data (datagen config): made first, the train
     /// runs' `val.manifest`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -159,6 +165,11 @@ pub struct RecipeConfig {
     /// number over the whole recipe (new references every round).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub rollouts: Option<PathBuf>,
+    /// More roll-outs of every DAgger round (datagen configs), made after
+    /// `rollouts`' and named and seeded the same way: e.g. long references
+    /// in large houses beside the standard ones. Needs `rollouts`.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub more_rollouts: Vec<PathBuf>,
     /// A saved model whose phi the first phase starts from (committed
     /// perception weights), the rest of the network new.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -210,6 +221,9 @@ impl RecipeConfig {
         }
         if self.start_phi.is_some() && self.start_model.is_some() {
             return Err("give start_phi or start_model, not both".into());
+        }
+        if !self.more_rollouts.is_empty() && self.rollouts.is_none() {
+            return Err("more_rollouts adds to rollouts: give rollouts too".into());
         }
         let mut has_model = self.start_phi.is_some() || self.start_model.is_some();
         for (i, p) in self.phase.iter().enumerate() {
@@ -317,8 +331,10 @@ mod tests {
         RecipeConfig {
             train: "t.toml".into(),
             data: "d.toml".into(),
+            more_data: Vec::new(),
             val_data: None,
             rollouts: Some("r.toml".into()),
+            more_rollouts: Vec::new(),
             start_phi: None,
             start_model: None,
             features: default_features(),
@@ -383,6 +399,10 @@ mod tests {
         let mut r = recipe(vec![phase("a", Train)]);
         r.select.suites.clear();
         refused(r, "select.suites");
+        let mut r = recipe(vec![phase("a", Train)]);
+        r.rollouts = None;
+        r.more_rollouts = vec!["long.toml".into()];
+        refused(r, "give rollouts too");
         let mut r = recipe(vec![phase("a", Train)]);
         r.start_phi = Some("m".into());
         r.start_model = Some("m".into());

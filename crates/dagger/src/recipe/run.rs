@@ -86,6 +86,9 @@ pub struct RunPart {
     /// The round's new data and what its roll-outs did.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub rollouts: Option<RolloutRecord>,
+    /// The round's roll-outs of the recipe's `more_rollouts`, in order.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub more_rollouts: Vec<RolloutRecord>,
     /// The run directory.
     pub run: PathBuf,
     /// Steps trained.
@@ -158,7 +161,10 @@ pub struct PhaseRecord {
 pub struct DataRecord {
     /// The expert data's manifest.
     pub expert: PathBuf,
-    /// Its episodes.
+    /// The manifests of the recipe's `more_data`, in order.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub more: Vec<PathBuf>,
+    /// The episodes of all of it.
     pub episodes: u64,
     /// The validation-loss data's manifest.
     pub val: Option<PathBuf>,
@@ -300,6 +306,7 @@ struct Recipe<'a> {
     variant: Variant,
     base: TrainConfig,
     rollouts: Option<DatagenConfig>,
+    more_rollouts: Vec<DatagenConfig>,
     suites: Vec<Suite>,
     val_manifest: Option<PathBuf>,
     /// Units of work this process has done (training steps, shards,
@@ -326,6 +333,17 @@ impl Recipe<'_> {
             self.mark_work();
         }
         on_event(RecipeEvent::Dagger(e));
+    }
+
+    /// The roll-out configs of a DAgger round: `rollouts`, then
+    /// `more_rollouts`.
+    fn templates(&self) -> impl Iterator<Item = &DatagenConfig> {
+        self.rollouts.iter().chain(&self.more_rollouts)
+    }
+
+    /// Episodes a DAgger round rolls out.
+    fn rollout_episodes(&self) -> u64 {
+        self.templates().map(episodes_of).sum()
     }
 
     fn manifests(&self) -> PathBuf {
@@ -492,10 +510,15 @@ impl Recipe<'_> {
             .map(|e| f64::from(e.episode.t) / BASE_T)
             .sum::<f64>()
             / rate::SELECT;
-        let rollout_eps = self.rollouts.as_ref().map_or(0.0, |r| {
-            f64::from(r.shard_count()) * f64::from(r.episodes_per_shard)
-        });
-        let rollout_len = self.rollouts.as_ref().map_or(1.0, mean_length);
+        let rollout_eps = self.rollout_episodes() as f64;
+        let rollout_len = if rollout_eps > 0.0 {
+            self.templates()
+                .map(|r| episodes_of(r) as f64 * mean_length(r))
+                .sum::<f64>()
+                / rollout_eps
+        } else {
+            1.0
+        };
         let rounds = phase.beta.len() as f64;
         // The rounds train on the data so far and the roll-outs added to
         // it, half of the phase's on average.
@@ -527,9 +550,7 @@ impl Recipe<'_> {
     /// Estimated seconds of phases `from..` (0-based), the data holding
     /// `data_episodes` at `from`.
     fn left_s(&self, from: usize, mut data_episodes: u64) -> f64 {
-        let per_round = self.rollouts.as_ref().map_or(0, |r| {
-            u64::from(r.shard_count()) * u64::from(r.episodes_per_shard)
-        });
+        let per_round = self.rollout_episodes();
         let mut s = 0.0;
         for (i, p) in self.cfg.phase.iter().enumerate().skip(from) {
             s += self.estimate_s(i, data_episodes);
@@ -537,6 +558,11 @@ impl Recipe<'_> {
         }
         s
     }
+}
+
+/// Episodes a datagen config makes.
+fn episodes_of(cfg: &DatagenConfig) -> u64 {
+    u64::from(cfg.shard_count()) * u64::from(cfg.episodes_per_shard)
 }
 
 /// Execution steps of an episode of the base length the rates are
@@ -652,7 +678,7 @@ fn open<'a>(
     opts: &RecipeOptions,
     out: &'a Path,
     resolve: bool,
-) -> Result<(Recipe<'a>, DatagenConfig, Option<DatagenConfig>), DaggerError> {
+) -> Result<(Recipe<'a>, Vec<DatagenConfig>, Option<DatagenConfig>), DaggerError> {
     cfg.check().map_err(|m| err_config(config, m))?;
     let base = cfg.read_train(&[])?;
     let (start_overrides, start_variant) = start_model_overrides(cfg, config)?;
@@ -672,9 +698,39 @@ fn open<'a>(
         .variant
         .or(start_variant)
         .unwrap_or(base.model.config.variant);
-    let data_cfg = read_datagen(&cfg.data)?;
+    let data_cfgs = std::iter::once(&cfg.data)
+        .chain(&cfg.more_data)
+        .map(|p| read_datagen(p))
+        .collect::<Result<Vec<_>, _>>()?;
     let val_cfg = cfg.val_data.as_deref().map(read_datagen).transpose()?;
     let rollouts = cfg.rollouts.as_deref().map(read_datagen).transpose()?;
+    let more_rollouts = cfg
+        .more_rollouts
+        .iter()
+        .map(|p| read_datagen(p))
+        .collect::<Result<Vec<_>, _>>()?;
+    // Every dataset a run writes has a name of its own (a round's
+    // roll-outs are named after their config).
+    let mut names: Vec<(&str, &Path)> = Vec::new();
+    let named = data_cfgs
+        .iter()
+        .zip(std::iter::once(&cfg.data).chain(&cfg.more_data))
+        .chain(rollouts.iter().zip(cfg.rollouts.iter()))
+        .chain(more_rollouts.iter().zip(&cfg.more_rollouts));
+    for (d, path) in named {
+        if let Some((_, other)) = names.iter().find(|(n, _)| *n == d.name) {
+            return Err(err_config(
+                config,
+                format!(
+                    "{} and {} both name their dataset {:?}: the recipe's datasets need names of their own",
+                    other.display(),
+                    path.display(),
+                    d.name
+                ),
+            ));
+        }
+        names.push((&d.name, path));
+    }
     let mut suites = Vec::new();
     for path in &cfg.select.suites {
         let manifest = EvalManifest::read(path).map_err(|e| err_config(path, e))?;
@@ -699,6 +755,7 @@ fn open<'a>(
             .map(|v| out.join("manifests").join(format!("{}.json", v.name))),
         base,
         rollouts,
+        more_rollouts,
         suites,
         work: Cell::new(0),
     };
@@ -728,7 +785,7 @@ fn open<'a>(
         }
         model_overrides.extend(p.model.iter().cloned());
     }
-    Ok((recipe, data_cfg, val_cfg))
+    Ok((recipe, data_cfgs, val_cfg))
 }
 
 /// The checks [`run`] makes before it makes anything: the recipe's values,
@@ -757,7 +814,7 @@ pub fn run(
     stop: &dyn Stop,
     on_event: &mut dyn FnMut(RecipeEvent<'_>),
 ) -> Result<RecipeReport, DaggerError> {
-    let (recipe, data_cfg, val_cfg) = open(cfg, config, opts, out, true)?;
+    let (recipe, data_cfgs, val_cfg) = open(cfg, config, opts, out, true)?;
     let variant = recipe.variant;
     let start_phi = match &cfg.start_phi {
         Some(dir) => Some(recipe.select(dir, on_event)?),
@@ -827,13 +884,14 @@ pub fn run(
     // The data.
     let t0 = Instant::now();
     let dopts = recipe.datagen_opts();
-    on_event(RecipeEvent::Data {
-        dataset: &data_cfg.name,
-    });
-    let expert: Rollouts = roll_out(0, &data_cfg, None, 1.0, &dopts, &mut |e| {
-        on_event(RecipeEvent::Dagger(e))
-    })?;
-    let mut built = expert.built;
+    let mut expert: Vec<Rollouts> = Vec::new();
+    for d in &data_cfgs {
+        on_event(RecipeEvent::Data { dataset: &d.name });
+        expert.push(roll_out(0, d, None, 1.0, &dopts, &mut |e| {
+            on_event(RecipeEvent::Dagger(e))
+        })?);
+    }
+    let mut built: usize = expert.iter().map(|e| e.built).sum();
     if let Some(v) = &val_cfg {
         on_event(RecipeEvent::Data { dataset: &v.name });
         built += roll_out(0, v, None, 1.0, &dopts, &mut |e| {
@@ -848,9 +906,20 @@ pub fn run(
         .as_ref()
         .and_then(|p| p.data.as_ref())
         .map_or_else(|| carried(0) + t0.elapsed().as_secs_f64(), |d| d.wall_s);
+    let parts: Vec<DatasetManifest> = expert.iter().map(|e| e.manifest.clone()).collect();
+    // With more expert data, the first phase's data is all of it.
+    let data = if parts.len() > 1 {
+        let all = DatasetManifest::aggregate(&format!("{}-with-more", data_cfgs[0].name), &parts)?;
+        let path = recipe.manifests().join(format!("{}.json", all.name));
+        all.write(&path)?;
+        path
+    } else {
+        expert[0].data.clone()
+    };
     report.data = Some(DataRecord {
-        expert: expert.data.clone(),
-        episodes: expert.manifest.rows(),
+        expert: expert[0].data.clone(),
+        more: expert[1..].iter().map(|e| e.data.clone()).collect(),
+        episodes: parts.iter().map(|p| p.rows()).sum(),
         val: recipe.val_manifest.clone(),
         wall_s: data_wall,
     });
@@ -861,8 +930,8 @@ pub fn run(
     }
 
     let mut state = State {
-        data: expert.data.clone(),
-        parts: vec![expert.manifest],
+        data,
+        parts,
         model: start_model.or(start_phi),
         model_overrides: start_overrides,
         rounds: 0,
@@ -1005,6 +1074,7 @@ fn run_phase(
                 round: None,
                 beta: None,
                 rollouts: None,
+                more_rollouts: Vec::new(),
                 run: dir.clone(),
                 steps: r.total,
                 trained_on_episodes: episodes,
@@ -1013,10 +1083,7 @@ fn run_phase(
             trained.push(model_of(&dir));
         }
         PhaseKind::Dagger | PhaseKind::FrozenDagger => {
-            let template = recipe
-                .rollouts
-                .as_ref()
-                .expect("checked: rollouts for rounds");
+            assert!(recipe.rollouts.is_some(), "checked: rollouts for rounds");
             let mut current = state
                 .model
                 .as_ref()
@@ -1025,27 +1092,41 @@ fn run_phase(
             for (k, &beta) in phase.beta.iter().enumerate() {
                 let round = u32::try_from(k + 1).expect("few rounds");
                 state.rounds += 1;
-                let mut rc = template.clone();
-                rc.name = format!("{}-{}-r{round}", template.name, phase.name);
-                if recipe.variant != Variant::Rpf {
-                    rc.name = format!("{}-{}", rc.name, recipe.variant.name());
+                // The round's roll-outs of each template: named after it,
+                // the phase and the round, seeded by its seed plus the
+                // round's number over the whole recipe.
+                let mut made_all: Vec<(Rollouts, u64)> = Vec::new();
+                let mut first_name = String::new();
+                for template in recipe.templates() {
+                    let mut rc = template.clone();
+                    rc.name = format!("{}-{}-r{round}", template.name, phase.name);
+                    if recipe.variant != Variant::Rpf {
+                        rc.name = format!("{}-{}", rc.name, recipe.variant.name());
+                    }
+                    rc.seed = template.seed + u64::from(state.rounds);
+                    let made = roll_out(
+                        state.rounds,
+                        &rc,
+                        Some(&current),
+                        beta,
+                        &recipe.datagen_opts(),
+                        &mut |e| on_event(RecipeEvent::Dagger(e)),
+                    )?;
+                    if made.built > 0 {
+                        recipe.mark_work();
+                    }
+                    let episodes = made.manifest.rows();
+                    state.parts.push(made.manifest.clone());
+                    if first_name.is_empty() {
+                        first_name = rc.name;
+                    }
+                    made_all.push((made, episodes));
+                    if recipe.stop_now(stop) {
+                        return Ok(None);
+                    }
                 }
-                rc.seed = template.seed + u64::from(state.rounds);
-                let made = roll_out(
-                    state.rounds,
-                    &rc,
-                    Some(&current),
-                    beta,
-                    &recipe.datagen_opts(),
-                    &mut |e| on_event(RecipeEvent::Dagger(e)),
-                )?;
-                if made.built > 0 {
-                    recipe.mark_work();
-                }
-                let episodes = made.manifest.rows();
-                state.parts.push(made.manifest);
                 let aggregate =
-                    DatasetManifest::aggregate(&format!("{}-all", rc.name), &state.parts)?;
+                    DatasetManifest::aggregate(&format!("{first_name}-all"), &state.parts)?;
                 let path = recipe.manifests().join(format!("{}.json", aggregate.name));
                 aggregate.write(&path)?;
                 state.data = path;
@@ -1066,14 +1147,16 @@ fn run_phase(
                 if r.interrupted {
                     return Ok(None);
                 }
+                let mut records = made_all.into_iter().map(|(made, episodes)| RolloutRecord {
+                    data: made.data,
+                    episodes,
+                    stats: made.stats,
+                });
                 record.runs.push(RunPart {
                     round: Some(round),
                     beta: Some(beta),
-                    rollouts: Some(RolloutRecord {
-                        data: made.data,
-                        episodes,
-                        stats: made.stats,
-                    }),
+                    rollouts: records.next(),
+                    more_rollouts: records.collect(),
                     run: dir.clone(),
                     steps: r.total,
                     trained_on_episodes: aggregate.rows(),
