@@ -165,6 +165,23 @@ fn config_path(dir: &Path) -> PathBuf {
     dir.join("recipe.toml")
 }
 
+/// Run `cfg` (its config file said to be in `dir`) into `out` without a
+/// stop request, as the default variant.
+fn run_whole(
+    cfg: &RecipeConfig,
+    dir: &Path,
+    out: &Path,
+) -> Result<RecipeReport, rpf_dagger::DaggerError> {
+    run(
+        cfg,
+        &config_path(dir),
+        &RecipeOptions::default(),
+        out,
+        &never(),
+        &mut |_| {},
+    )
+}
+
 #[test]
 fn every_phase_kind_runs_and_a_run_stopped_in_every_phase_ends_as_an_uninterrupted_one() {
     let mut cfg = recipe();
@@ -381,16 +398,7 @@ fn more_data_and_more_rollouts_join_the_expert_data_and_every_round() {
         phase("full", PhaseKind::Train, 2, &[]),
         phase("dagger", PhaseKind::Dagger, 1, &[0.5, 0.0]),
     ];
-    let out = dir.path().join("out");
-    let report = run(
-        &cfg,
-        &config_path(dir.path()),
-        &RecipeOptions::default(),
-        &out,
-        &never(),
-        &mut |_| {},
-    )
-    .unwrap();
+    let report = run_whole(&cfg, dir.path(), &dir.path().join("out")).unwrap();
     let data = report.data.as_ref().unwrap();
     // 8 episodes of the tiny config and 2 long ones.
     assert_eq!(data.episodes, 10);
@@ -422,15 +430,7 @@ fn more_data_and_more_rollouts_join_the_expert_data_and_every_round() {
     let mut twice = cfg.clone();
     twice.more_rollouts = vec![f.rollouts.clone()];
     let refused = dir.path().join("refused");
-    let e = run(
-        &twice,
-        &config_path(dir.path()),
-        &RecipeOptions::default(),
-        &refused,
-        &never(),
-        &mut |_| {},
-    )
-    .unwrap_err();
+    let e = run_whole(&twice, dir.path(), &refused).unwrap_err();
     assert!(e.to_string().contains("names of their own"), "{e}");
     assert!(!refused.exists());
 }
@@ -440,15 +440,7 @@ fn a_bad_recipe_is_refused_before_anything_is_made() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("out");
     let refused = |cfg: RecipeConfig, what: &str| {
-        let e = run(
-            &cfg,
-            &config_path(dir.path()),
-            &RecipeOptions::default(),
-            &out,
-            &never(),
-            &mut |_| {},
-        )
-        .unwrap_err();
+        let e = run_whole(&cfg, dir.path(), &out).unwrap_err();
         let text = format!("{e:#}");
         let chain = std::iter::successors(Some(&e as &dyn std::error::Error), |e| e.source())
             .map(|e| e.to_string())
