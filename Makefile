@@ -105,6 +105,7 @@ REPORT_MODELS ?= recipe=results/runs/rpf-recipe/model \
 	homes-varied-more=results/runs/homes-varied-more/model \
 	homes-wider-soup=results/runs/homes-wider-soup/model \
 	homes-wider-more-soup=results/runs/homes-wider-more-soup/model \
+	homes-lengths=results/runs/homes-lengths/model \
 	homes-nvm-wider-soup=results/runs/homes-nvm-wider-soup/model
 report: build
 	$(RPF) eval report --results $(RESULTS) --out $(RESULTS)/report $(foreach m,$(REPORT_MODELS),--model $(m))
