@@ -341,6 +341,16 @@ impl Recipe<'_> {
         self.rollouts.iter().chain(&self.more_rollouts)
     }
 
+    /// The name of the dataset `template` rolls out in `round` of `phase`
+    /// (the variant's name added for a variant other than RPF).
+    fn round_dataset(&self, template: &DatagenConfig, phase: &PhaseConfig, round: u32) -> String {
+        let name = format!("{}-{}-r{round}", template.name, phase.name);
+        match self.variant {
+            Variant::Rpf => name,
+            v => format!("{name}-{}", v.name()),
+        }
+    }
+
     /// Episodes a DAgger round rolls out.
     fn rollout_episodes(&self) -> u64 {
         self.templates().map(episodes_of).sum()
@@ -1083,7 +1093,10 @@ fn run_phase(
             trained.push(model_of(&dir));
         }
         PhaseKind::Dagger | PhaseKind::FrozenDagger => {
-            assert!(recipe.rollouts.is_some(), "checked: rollouts for rounds");
+            let first = recipe
+                .rollouts
+                .as_ref()
+                .expect("checked: rollouts for rounds");
             let mut current = state
                 .model
                 .as_ref()
@@ -1096,13 +1109,9 @@ fn run_phase(
                 // the phase and the round, seeded by its seed plus the
                 // round's number over the whole recipe.
                 let mut made_all: Vec<(Rollouts, u64)> = Vec::new();
-                let mut first_name = String::new();
                 for template in recipe.templates() {
                     let mut rc = template.clone();
-                    rc.name = format!("{}-{}-r{round}", template.name, phase.name);
-                    if recipe.variant != Variant::Rpf {
-                        rc.name = format!("{}-{}", rc.name, recipe.variant.name());
-                    }
+                    rc.name = recipe.round_dataset(template, phase, round);
                     rc.seed = template.seed + u64::from(state.rounds);
                     let made = roll_out(
                         state.rounds,
@@ -1117,16 +1126,15 @@ fn run_phase(
                     }
                     let episodes = made.manifest.rows();
                     state.parts.push(made.manifest.clone());
-                    if first_name.is_empty() {
-                        first_name = rc.name;
-                    }
                     made_all.push((made, episodes));
                     if recipe.stop_now(stop) {
                         return Ok(None);
                     }
                 }
-                let aggregate =
-                    DatasetManifest::aggregate(&format!("{first_name}-all"), &state.parts)?;
+                let aggregate = DatasetManifest::aggregate(
+                    &format!("{}-all", recipe.round_dataset(first, phase, round)),
+                    &state.parts,
+                )?;
                 let path = recipe.manifests().join(format!("{}.json", aggregate.name));
                 aggregate.write(&path)?;
                 state.data = path;
