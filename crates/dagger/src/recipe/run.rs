@@ -1108,12 +1108,12 @@ fn run_phase(
                 // The round's roll-outs of each template: named after it,
                 // the phase and the round, seeded by its seed plus the
                 // round's number over the whole recipe.
-                let mut made_all: Vec<(Rollouts, u64)> = Vec::new();
+                let mut made: Vec<RolloutRecord> = Vec::new();
                 for template in recipe.templates() {
                     let mut rc = template.clone();
                     rc.name = recipe.round_dataset(template, phase, round);
                     rc.seed = template.seed + u64::from(state.rounds);
-                    let made = roll_out(
+                    let r = roll_out(
                         state.rounds,
                         &rc,
                         Some(&current),
@@ -1121,15 +1121,15 @@ fn run_phase(
                         &recipe.datagen_opts(),
                         &mut |e| on_event(RecipeEvent::Dagger(e)),
                     )?;
-                    if made.built > 0 {
+                    if r.built > 0 {
                         recipe.mark_work();
                     }
-                    let episodes = made.manifest.rows();
-                    state.parts.push(made.manifest.clone());
-                    made_all.push((made, episodes));
-                    if recipe.stop_now(stop) {
-                        return Ok(None);
-                    }
+                    made.push(RolloutRecord {
+                        data: r.data,
+                        episodes: r.manifest.rows(),
+                        stats: r.stats,
+                    });
+                    state.parts.push(r.manifest);
                 }
                 let aggregate = DatasetManifest::aggregate(
                     &format!("{}-all", recipe.round_dataset(first, phase, round)),
@@ -1155,11 +1155,7 @@ fn run_phase(
                 if r.interrupted {
                     return Ok(None);
                 }
-                let mut records = made_all.into_iter().map(|(made, episodes)| RolloutRecord {
-                    data: made.data,
-                    episodes,
-                    stats: made.stats,
-                });
+                let mut records = made.into_iter();
                 record.runs.push(RunPart {
                     round: Some(round),
                     beta: Some(beta),
